@@ -52,8 +52,8 @@ implied error K_eta (x - r) is wrapped to (-pi, pi] and a yaw estimate wrapping 
 from __future__ import annotations
 
 import numpy as np
-import control
 from numba import njit
+from scipy.linalg import solve_continuous_lyapunov
 
 from .attenuator import (PAPER_TIME_CONSTANTS, Attenuator, as_reference, attenuate_member, time_constants_from_params,
                          wrap_angle)
@@ -160,8 +160,10 @@ def _l1_step(X, R, att, att_a, att_b, att_pt, xhat, sig, ua, kg, tsg, PB, mKT, P
 
 
 def lyapunov_P(A_m, Q_m) -> np.ndarray:
-    """P_m solving A_m^T P + P A_m = -Q_m (python-control's lyap(A, Q) solves A X + X A^T + Q = 0)."""
-    P = np.asarray(control.lyap(np.asarray(A_m).T, np.asarray(Q_m)), dtype=float)
+    """P_m solving A_m^T P + P A_m = -Q_m. scipy's solve_continuous_lyapunov(a, q) solves a X + X a^T = q (what
+    python-control's lyap calls without slycot; its import alone would cost the node ~2.7 s of start-up)."""
+    Q_m = np.asarray(Q_m, dtype=float)
+    P = np.asarray(solve_continuous_lyapunov(np.asarray(A_m, dtype=float).T, -Q_m), dtype=float)
     return 0.5 * (P + P.T)
 
 

@@ -10,7 +10,8 @@ component zero and |f_i| <= f_max (F(1) = 30.4 N): a linear programme on the con
 Eq. 11.4), max tau_j s.t. T_k f = 0 (k != j), |f_i| <= f_max. BlueROV2 Heavy: 86.0, 86.0, 121.6 N and
 26.5, 14.6, 23.0 N m.
 
-Design (`lqr_gain`): `discrete` (default) = python-control `dlqr` on the exact ZOH model (A_d, B_d) at Ts,
+Design (`lqr_gain`): `discrete` (default) = the discrete LQR (python-control `dlqr`) on the exact ZOH model
+(A_d, B_d) at Ts,
 which is the optimal gain for the loop as it runs (state sampled every Ts, wrench held); `continuous` = `lqr`
 on (A_L, B_L) as the paper's Eq. 16 prints. At Ts = 0.1 s the continuous gain for the same weights is unstable
 when sampled (its rate loops are far faster than 1/Ts), which is why the sampled design is the default.
@@ -19,12 +20,16 @@ Checks: `closed_loop_radius` = max |z| of A_d - B_d K; `closed_loop_radius_with_
 dynamics K_th(s) (von Benzon Eq. 19) on every wrench channel — all eight thrusters share K_th(s) and the
 allocation is linear, so without saturation the achieved wrench is K_th(s) applied to the commanded one — with
 the plant plus thrusters discretised by ZOH, optionally with a computational delay of whole samples.
+
+Solvers: the Riccati equations are solved by scipy.linalg's `solve_discrete_are` / `solve_continuous_are`, the
+routines python-control 0.10 itself calls without slycot, called directly because `import control` costs
+~2.7 s (it loads scipy.signal, scipy.stats and matplotlib) and the controller node must start in well under 3 s.
+test/unit/test_lqr.py holds the gains to python-control's `dlqr` / `lqr` (the design reference) to 1e-9.
 """
 from __future__ import annotations
 
 import numpy as np
-import control
-from scipy.optimize import linprog
+from scipy.linalg import solve_continuous_are, solve_discrete_are
 
 from .linear import zoh
 
@@ -36,6 +41,8 @@ LQR_DESIGNS = ("discrete", "continuous")
 
 def wrench_limits(T, f_max: float) -> np.ndarray:
     """(6,) pure-wrench capacity per DOF of configuration matrix T (6, n) with |f_i| <= f_max (an LP per DOF)."""
+    from scipy.optimize import linprog   # here: only config checks and reports need it, not a node's start-up
+
     T = np.asarray(T, dtype=float)
     if T.ndim != 2 or T.shape[0] != 6:
         raise ValueError(f"wrench_limits: configuration matrix must be 6 x n, got {T.shape}")
@@ -68,10 +75,12 @@ def lqr_gain(A_L, B_L, Q, R, Ts: float = 0.1, design: str = "discrete") -> np.nd
     A_L = np.asarray(A_L, dtype=float)
     B_L = np.asarray(B_L, dtype=float)
     if design == "discrete":
-        sysd = control.c2d(control.ss(A_L, B_L, np.eye(A_L.shape[0]), 0), Ts, method="zoh")
-        K, _, _ = control.dlqr(sysd.A, sysd.B, Q, R)
+        Ad, Bd = zoh(A_L, B_L, Ts)
+        P = solve_discrete_are(Ad, Bd, Q, R)
+        K = np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)   # dlqr: (R + B'PB)^-1 B'PA
     elif design == "continuous":
-        K, _, _ = control.lqr(A_L, B_L, Q, R)
+        P = solve_continuous_are(A_L, B_L, Q, R)
+        K = np.linalg.solve(R, B_L.T @ P)                       # lqr: R^-1 B'P
     else:
         raise ValueError(f"lqr_gain: design must be one of {LQR_DESIGNS}, got {design!r}")
     return np.asarray(K, dtype=float)

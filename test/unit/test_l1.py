@@ -69,6 +69,8 @@ def test_lyapunov_solution(ctrl):
     # sign convention: solving with A instead of A^T would not satisfy the equation (A_m is not symmetric)
     wrong = lyapunov_P(A.T, Q)
     assert np.abs(A.T @ wrong + wrong @ A + Q).max() > 1e-6
+    import control   # the design reference: python-control's lyap(A, Q) solves A X + X A^T + Q = 0
+    np.testing.assert_allclose(P, control.lyap(A.T, Q), rtol=1e-9, atol=1e-12 * np.abs(P).max())
 
 
 def test_unstable_design_is_refused(ctrl):

@@ -2,7 +2,6 @@
 the thruster dynamics, and the documented failure of the continuous gain at Ts = 0.1 s."""
 import numpy as np
 import pytest
-from scipy.linalg import solve_discrete_are
 
 from rov_dp.linear import linearize, zoh
 from rov_dp.lqr import (augment_thrusters, bryson_weights, closed_loop_radius, closed_loop_radius_with_thrusters,
@@ -49,13 +48,21 @@ def test_bryson_weights():
         bryson_weights(np.ones(12), np.ones(5))
 
 
-def test_discrete_gain_solves_the_discrete_riccati_equation(setup):
+def test_gains_equal_python_control_design(setup):
+    """python-control is the design reference: our direct scipy.linalg calls give its dlqr / lqr gains, and the
+    discrete gain satisfies the discrete Riccati equation itself."""
+    import control
     p, A, B, params, K = setup
     Q, R = bryson_weights(params["lqr.max_state_error"], params["lqr.max_wrench"])
-    Ad, Bd = zoh(A, B, Ts)
-    S = solve_discrete_are(Ad, Bd, Q, R)
-    K_ref = np.linalg.solve(R + Bd.T @ S @ Bd, Bd.T @ S @ Ad)
-    np.testing.assert_allclose(K, K_ref, rtol=1e-6, atol=1e-8)
+    sysd = control.c2d(control.ss(A, B, np.eye(12), 0), Ts, method="zoh")
+    K_ref, S, _ = control.dlqr(sysd.A, sysd.B, Q, R)
+    np.testing.assert_allclose(K, K_ref, rtol=1e-9, atol=1e-9 * np.abs(K_ref).max())
+    Ad, Bd = sysd.A, sysd.B
+    residual = Ad.T @ S @ Ad - S - Ad.T @ S @ Bd @ np.linalg.solve(R + Bd.T @ S @ Bd, Bd.T @ S @ Ad) + Q
+    assert np.abs(residual).max() <= 1e-8 * np.abs(S).max()
+    Kc_ref, _, _ = control.lqr(A, B, Q, R)
+    Kc = lqr_gain(A, B, Q, R, Ts, design="continuous")
+    np.testing.assert_allclose(Kc, Kc_ref, rtol=1e-9, atol=1e-9 * np.abs(Kc_ref).max())
 
 
 def test_sampled_loop_is_stable_with_bounded_bandwidth(setup):
