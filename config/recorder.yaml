@@ -6,3 +6,4 @@
     output: ""                        # bag directory (must not exist); "" = ./rov_dp_<date>_<time>
     storage: "mcap"                   # rosbag2 default since Iron; "sqlite3" on request
     record_rosout: true
+    chunk_size: 32768                 # [bytes] MCAP chunk written + flushed at this size: a SIGKILL loses < 1 s

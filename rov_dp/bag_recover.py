@@ -1,12 +1,12 @@
 """Recover the bag of a recorder that was killed (SIGKILL, power loss): `python -m rov_dp.bag_recover RUN_OR_BAG`.
 
-The recorder writes MCAP through rosbags, which puts messages in 1 MiB chunks and writes the summary, footer and
-the rosbag2 metadata.yaml only at close; a killed recorder leaves an MCAP file without them, which no reader
+The recorder writes MCAP through rosbags, in chunks of its `chunk_size` (32 KiB by default; rosbags alone: 1 MiB),
+and the summary, footer and the rosbag2 metadata.yaml only at close; a killed recorder leaves an MCAP file without them, which no reader
 opens. This tool scans the file record by record (MCAP spec: opcode u8, length u64 LE, content; chunk 0x06 =
 start, end, uncompressed size u64, crc u32, compression string, records), keeps every COMPLETE chunk (the schema,
 channel and message records rosbags writes inside chunks), and rewrites them as a new, closed bag next to the
 run's `bag/` (default `bag_recovered/`), which `rov-dp analyze` then reads. Messages of the chunk being filled
-when the recorder died are lost (at most 1 MiB, ~20 s of a run at the default topics).
+when the recorder died are lost (at most chunk_size: ~0.7 s of a 10 Hz run at the defaults).
 """
 from __future__ import annotations
 

@@ -6,6 +6,11 @@ time it was received [ns] (what `ros2 bag record` does without --use-sim-time); 
 message's header (and in /clock). The recorder subscribes with the QoS the publishers use in the chosen mode
 (node_common.qos), so it matches reliable lockstep links reliably and best-effort real-time streams as such.
 The bag is closed (and readable) when the node ends on SIGINT/SIGTERM, after the queued messages are written.
+
+Chunks (MCAP): rosbags fills a chunk in memory and writes it only at 1 MiB (~20 s of a 10 Hz run at the default
+topics); a SIGKILLed recorder loses the chunk being filled (`python -m rov_dp.bag_recover` restores the complete
+ones). `chunk_size` closes and flushes the chunk earlier: the 32 KiB default is ~0.7 s of a 10 Hz run (~4.8 kB per
+control step), at a cost of a few % of the writer's throughput (the per-chunk message index and summary entry).
 """
 from __future__ import annotations
 
@@ -35,7 +40,21 @@ PARAMS = [
           "DESIGN.md section 3 by default", check=lambda v: None if all(t in TOPICS for t in v) else
           f"topics must be among {list(TOPICS)}, got {[t for t in v if t not in TOPICS]}"),
     Param("record_rosout", True, "also record /rosout (the nodes' log messages)"),
+    Param("chunk_size", 32768, "MCAP: write a chunk to disk (and flush) once its messages reach this size; bounds "
+          "what a SIGKILLed recorder loses (rosbags' own limit is 1 MiB); sqlite3 ignores it", unit="bytes",
+          range=(1024, 2**20)),
 ]
+
+
+def write(writer, conn, t: int, data, chunk_size: int):
+    """writer.write, then close and flush the MCAP chunk being filled once it holds chunk_size bytes (rosbags
+    0.11's McapWriter has no option for it: it closes chunks at 1 MiB only, so we call its close_chunk)."""
+    writer.write(conn, t, data)
+    st = writer.storage
+    chunk = getattr(st, "chunk", None)
+    if chunk is not None and chunk.bio.tell() >= chunk_size:
+        st.close_chunk()
+        st.bio.flush()   # into the OS: a SIGKILL loses nothing that is in the page cache
 
 
 class Recorder(RovNode):
@@ -53,7 +72,7 @@ class Recorder(RovNode):
         plugin = StoragePlugin.MCAP if p["storage"] == "mcap" else StoragePlugin.SQLITE3
         self.writer = Writer(self.path, version=9, storage_plugin=plugin)
         self.writer.open()
-        self.conns, self.count = {}, 0
+        self.conns, self.count, self.chunk_size = {}, 0, p["chunk_size"]
         topics = [(t, TOPICS[t][0], qos(t, p["mode"])) for t in p["topics"]]
         if p["record_rosout"]:
             topics.append((*LOG_TOPIC, ROSOUT_QOS))
@@ -61,7 +80,8 @@ class Recorder(RovNode):
             cb = self._make_cb(type_name)
             sub = self.create_subscription(msg_class(type_name), topic, cb, profile, raw=True)
             cb.topic = sub.topic_name  # fully resolved (namespace applied): the bag's topic name
-        self.get_logger().info(f"recording {len(topics)} topics to {self.path} ({p['storage']})")
+        self.get_logger().info(f"recording {len(topics)} topics to {self.path} ({p['storage']}, "
+                               f"chunks of {self.chunk_size} bytes)")
 
     def _make_cb(self, type_name):
         state = {"conn": None}
@@ -72,7 +92,7 @@ class Recorder(RovNode):
             if conn is None:
                 conn = state["conn"] = self.writer.add_connection(
                     cb.topic, type_name, typestore=self.typestore, serialization_format="cdr")
-            self.writer.write(conn, time.time_ns(), data)
+            write(self.writer, conn, time.time_ns(), data, self.chunk_size)
             self.count += 1
         return cb
 

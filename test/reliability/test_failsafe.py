@@ -99,23 +99,37 @@ def test_controller_killed_gives_zero_thrust_then_restart_resumes_control(tmp_pa
 def test_recorder_sigkilled_bag_recovered_up_to_the_last_chunk(tmp_path):
     """SIGKILL leaves an MCAP without summary/footer/metadata.yaml that no reader opens; `python -m
     rov_dp.bag_recover RUN` rewrites its complete chunks as a closed bag that `rov-dp analyze` reads, and what it
-    holds is the run's own data (equal to the offline loop over the recovered span)."""
+    holds is the run's own data (equal to the offline loop over the recovered span). What is lost is at most the
+    chunk being filled (the recorder's chunk_size, 32 KiB): a probe on the run's domain counts the control steps
+    the plant had published when the recorder died, the recovered bag must hold all but the last few (< 10 steps,
+    i.e. less than 1 s of a 10 Hz run)."""
     import json
 
+    from dds_harness import Probe
     from rov_dp.closed_loop import simulate
     out = tmp_path / "lk"
     p = run_sh(out, "--controller", "l1", "--mode", "lockstep", "--duration", 60, "--seed", 5, "--keep-going")
-    mcap = out / "bag" / "bag.mcap"
-    end = time.monotonic() + 240
-    while not (mcap.exists() and mcap.stat().st_size > 1_300_000):   # at least one 1 MiB chunk on disk
-        assert p.poll() is None and time.monotonic() < end, "the run ended before a chunk was written"
-        time.sleep(0.05)
-    pids = dict(line.split() for line in (out / "pids").read_text().splitlines())
-    os.kill(int(pids["recorder"]), signal.SIGKILL)
+    domain = _wait_running(p, out)
+    probe = Probe(domain)
+    probe.sub("odometry/truth")
+    probe.start()
+    try:
+        # well into the run (and past a 1 MiB chunk, ~216 steps, so the old chunk size would lose a lot)
+        probe.wait_for(lambda: max((rio.stamp_to_ns(m.header.stamp) for m in probe.msgs["odometry/truth"]),
+                                   default=0) >= 25_000_000_000, timeout=240, what="25 s of the run")
+        mcap = out / "bag" / "bag.mcap"
+        pids = dict(line.split() for line in (out / "pids").read_text().splitlines())
+        os.kill(int(pids["recorder"]), signal.SIGKILL)
+        with probe.cond:   # the steps the plant had published (and the recorder could have had) at the kill
+            k_kill = max(rio.stamp_to_ns(m.header.stamp) for m in probe.msgs["odometry/truth"]) // 100_000_000
+        size = mcap.stat().st_size
+    finally:
+        probe.close()
     offline = simulate("scenario_paper.yaml", "l1", duration=60.0, seed=5)
     rc, text = finish(p, 300)
     assert rc == 0 and "recorder exited early" in text, text
     assert not (out / "bag" / "metadata.yaml").exists()       # the recorder never closed the bag
+    assert "chunks of 32768 bytes" in (out / "logs" / "recorder.log").read_text()
 
     r = subprocess.run([sys.executable, "-m", "rov_dp.bag_recover", str(out)], capture_output=True, text=True,
                        cwd=ROOT)
@@ -124,10 +138,12 @@ def test_recorder_sigkilled_bag_recovered_up_to_the_last_chunk(tmp_path):
     data = read_bag(rec)
     truth = decode(data, "odometry/truth")
     k = np.array([rio.stamp_to_ns(m.header.stamp) for m in truth]) // 100_000_000
-    print(f"recorder SIGKILLed at {mcap.stat().st_size} bytes on disk: {r.stdout.strip()}; "
-          f"odometry/truth steps 0..{k.max()} of 600 recovered")
+    lost = int(k_kill - k.max())
+    print(f"recorder SIGKILLed at step {k_kill} with {size} bytes on disk: {r.stdout.strip()}; odometry/truth "
+          f"steps 0..{k.max()} of 600 recovered: {lost} control steps lost (~{lost * 4.8:.0f} kB of bag)")
     np.testing.assert_array_equal(k, np.arange(k.size))       # a gap-free prefix of the run
-    assert 100 <= k.size < 600
+    assert 200 <= k.size < 600
+    assert 0 <= lost < 10, lost
     x = np.array([rio.odometry_to_state(m) for m in truth])
     np.testing.assert_allclose(x[:, :6], offline["eta_true"][0, :k.size], atol=1e-9)
     a = subprocess.run([str(ROOT / ".venv" / "bin" / "rov-dp"), "analyze", "--json", str(rec)], capture_output=True,
