@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> None:
                 raise nc.StartupError(f"{name}: {e}") from None
         return nodes
     make.collects = True
-    sys.exit(nc.run(make, args=[]))
+    nc.main_for(make, args=[])
 
 
 if __name__ == "__main__":

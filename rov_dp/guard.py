@@ -91,12 +91,17 @@ class Guard:
         if reason is None:
             self.counter.accept(key)
         else:
-            line = self.counter.record(key, reason)
-            if line and va.reason_code(reason) in va.CORRECTIONS:
-                self.node.get_logger().info(line)
-            elif line:    # rclpy: one severity per call site
-                self.node.get_logger().warn(line)
+            self.reject(key, reason)
         return value
+
+    def reject(self, topic: str, reason: str) -> None:
+        """Count (and log, rate-limited) a rejection or correction of a message on topic."""
+        key = _key(topic)
+        line = self.counter.record(key, reason)
+        if line and va.reason_code(reason) in va.CORRECTIONS:
+            self.node.get_logger().info(line)
+        elif line:    # rclpy: one severity per call site
+            self.node.get_logger().warn(line)
 
     def _now(self):
         ns = self.node.get_clock().now().nanoseconds

@@ -37,6 +37,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from rov_dp import cdr
+
 MODES = ("lockstep", "realtime")
 LOCKSTEP_DEPTH = 200  # samples per topic a reader may lag behind (~1 s of a 20x lockstep run)
 
@@ -227,14 +229,33 @@ class RovNode(Node):
         self.activity = 0  # callbacks run; the shutdown drain waits until this stops moving
 
     def pub(self, topic: str, mode: str):
-        return self.create_publisher(msg_class(TOPICS[_key(topic)][0]), topic, qos(_key(topic), mode))
+        """A publisher of a TOPICS topic with the mode's QoS; it takes rclpy or plain (rov_dp.cdr) messages."""
+        return WirePublisher(self.create_publisher(msg_class(TOPICS[_key(topic)][0]), topic, qos(_key(topic), mode)))
 
     def sub(self, topic: str, mode: str, callback, raw: bool = False):
-        def cb(msg):
+        """A subscription of a TOPICS topic with the mode's QoS. The middleware hands over the CDR bytes, decoded
+        here into a plain message (rov_dp.cdr: same fields as the rclpy class, ~8x cheaper than rclpy's own
+        deserialisation); raw=True passes the bytes on. Bytes that do not decode are counted and logged as
+        `undecodable` (rate-limited, like the guard's rejections) and dropped."""
+        type_name = TOPICS[_key(topic)][0]
+
+        def cb(data):
             self.activity += 1
-            callback(msg)
-        return self.create_subscription(msg_class(TOPICS[_key(topic)][0]), topic, cb, qos(_key(topic), mode),
-                                        raw=raw)
+            if raw:
+                return callback(data)
+            try:
+                msg = cdr.decode(data, type_name)
+            except cdr.CdrError as e:
+                return self._undecodable(topic, e)
+            return callback(msg)
+        return self.create_subscription(msg_class(type_name), topic, cb, qos(_key(topic), mode), raw=True)
+
+    def _undecodable(self, topic: str, err: Exception) -> None:
+        guard = getattr(self, "guard", None)
+        if guard is not None:
+            guard.reject(topic, f"undecodable: {err}")
+        else:
+            self.get_logger().warn(f"{topic}: undecodable message dropped: {err}", throttle_duration_sec=1.0)
 
     def finish(self, code: int = 0):
         """Ask the executor loop to end with this exit status."""
@@ -242,6 +263,22 @@ class RovNode(Node):
 
     def close(self):
         """Release resources (files) before the node is destroyed; override."""
+
+
+class WirePublisher:
+    """An rclpy publisher that sends plain (rov_dp.cdr) messages as their CDR bytes (publish_raw) and rclpy
+    messages as they are; everything else is the wrapped publisher's."""
+
+    __slots__ = ("publisher",)
+
+    def __init__(self, publisher):
+        self.publisher = publisher
+
+    def publish(self, msg) -> None:
+        self.publisher.publish(cdr.encode(msg) if cdr.is_plain(msg) else msg)
+
+    def __getattr__(self, name):
+        return getattr(self.publisher, name)
 
 
 def _key(topic: str) -> str:
@@ -412,8 +449,19 @@ def _exe() -> str:
     return os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "rov_dp"
 
 
-def main_for(factory: Callable[[], RovNode]) -> None:
-    sys.exit(run(factory))
+def main_for(factory: Callable[[], RovNode], args=None) -> None:
+    """The process's exit status is run()'s. With ROV_DP_PROFILE=DIR the process runs under cProfile and leaves
+    DIR/<exe>.prof (developer aid: where a node's time goes in a real run)."""
+    import os
+    out = os.environ.get("ROV_DP_PROFILE")
+    if not out:
+        sys.exit(run(factory, args))
+    import cProfile
+    prof = cProfile.Profile()
+    code = prof.runcall(run, factory, args)
+    os.makedirs(out, exist_ok=True)
+    prof.dump_stats(os.path.join(out, f"{_exe()}.prof"))
+    sys.exit(code)
 
 
 # --- the run's time grid (the same rules as rov_dp.closed_loop.build) -----------------------------------------------

@@ -35,7 +35,8 @@ from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, Imu, JointState
 
-from rov_sim.sensors import P_ATM, SENSORS, depth_to_pressure, pressure_to_depth
+from rov_dp import cdr
+
 
 WORLD_FRAME = "map_ned"
 BODY_FRAME = "base_link_frd"
@@ -120,14 +121,35 @@ def step_index(ns: int, period: float) -> int:
     return int(k)
 
 
-def clock_msg(t_or_ns) -> Clock:
+def clock_msg(t_or_ns, plain: bool = False) -> Clock:
+    if plain:
+        msg = cdr.PLAIN["rosgraph_msgs/msg/Clock"]()
+        ns = t_or_ns if isinstance(t_or_ns, (int, np.integer)) else to_ns(float(t_or_ns))
+        msg.clock.sec, msg.clock.nanosec = int(ns // 1_000_000_000), int(ns % 1_000_000_000)
+        return msg
     return Clock(clock=stamp(t_or_ns))
 
 
 def _header(msg, t_or_ns, frame_id):
-    msg.header.stamp = stamp(t_or_ns)
+    ns = t_or_ns if isinstance(t_or_ns, (int, np.integer)) else to_ns(float(t_or_ns))
+    st = msg.header.stamp   # set in place: the same code fills an rclpy or a plain (rov_dp.cdr) message
+    st.sec, st.nanosec = int(ns // 1_000_000_000), int(ns % 1_000_000_000)
     msg.header.frame_id = frame_id
     return msg
+
+
+_TYPE_NAMES: dict = {}
+
+
+def _new(cls, plain: bool):
+    """An empty message of rclpy class cls, or (plain=True) its rov_dp.cdr plain twin, which nodes publish as
+    CDR bytes: ~10x cheaper to build and encode than the rclpy class (see rov_dp.cdr)."""
+    if not plain:
+        return cls()
+    name = _TYPE_NAMES.get(cls)
+    if name is None:
+        name = _TYPE_NAMES[cls] = f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
+    return cdr.PLAIN[name]()
 
 
 # --- attitude --------------------------------------------------------------------------------------------------
@@ -179,10 +201,11 @@ def _get_vec3(v):
 
 
 # --- Odometry <-> (eta, nu, P) ---------------------------------------------------------------------------------
-def odometry_msg(t_or_ns, eta, nu, cov=None, frame_id=WORLD_FRAME, child_frame_id=BODY_FRAME) -> Odometry:
+def odometry_msg(t_or_ns, eta, nu, cov=None, frame_id=WORLD_FRAME, child_frame_id=BODY_FRAME,
+                 plain=False) -> Odometry:
     """nav_msgs/Odometry of eta (6,) NED and nu (6,) body; cov (12, 12) of [eta; nu] or None (zeros)."""
     eta, nu = as_vector(eta, 6, "eta"), as_vector(nu, 6, "nu")
-    msg = _header(Odometry(), t_or_ns, frame_id)
+    msg = _header(_new(Odometry, plain), t_or_ns, frame_id)
     msg.child_frame_id = child_frame_id
     _set_pose(msg.pose.pose, eta)
     _set_vec3(msg.twist.twist.linear, nu[:3])
@@ -219,10 +242,10 @@ def odometry_to_state(msg: Odometry) -> np.ndarray:
 
 
 # --- wrenches, poses, currents ---------------------------------------------------------------------------------
-def wrench_msg(t_or_ns, tau, frame_id=BODY_FRAME) -> WrenchStamped:
+def wrench_msg(t_or_ns, tau, frame_id=BODY_FRAME, plain=False) -> WrenchStamped:
     """geometry_msgs/WrenchStamped of tau = (X, Y, Z, K, M, N) [N, N m] (also used for 6-vector diagnostics)."""
     tau = as_vector(tau, 6, "wrench")
-    msg = _header(WrenchStamped(), t_or_ns, frame_id)
+    msg = _header(_new(WrenchStamped, plain), t_or_ns, frame_id)
     _set_vec3(msg.wrench.force, tau[:3])
     _set_vec3(msg.wrench.torque, tau[3:])
     return msg
@@ -233,9 +256,9 @@ def wrench_to_array(msg: WrenchStamped) -> np.ndarray:
     return as_vector(_get_vec3(w.force) + _get_vec3(w.torque), 6, "wrench")
 
 
-def pose_msg(t_or_ns, eta, frame_id=WORLD_FRAME) -> PoseStamped:
+def pose_msg(t_or_ns, eta, frame_id=WORLD_FRAME, plain=False) -> PoseStamped:
     """geometry_msgs/PoseStamped of a set-point eta_r (6,) in map_ned."""
-    msg = _header(PoseStamped(), t_or_ns, frame_id)
+    msg = _header(_new(PoseStamped, plain), t_or_ns, frame_id)
     _set_pose(msg.pose, as_vector(eta, 6, "eta_r"))
     return msg
 
@@ -244,9 +267,9 @@ def pose_to_eta(msg: PoseStamped) -> np.ndarray:
     return _get_pose(msg.pose, "pose")
 
 
-def current_msg(t_or_ns, v_ned, frame_id=WORLD_FRAME) -> TwistStamped:
+def current_msg(t_or_ns, v_ned, frame_id=WORLD_FRAME, plain=False) -> TwistStamped:
     """geometry_msgs/TwistStamped of the current velocity (3,) NED [m/s]; irrotational, so angular = 0."""
-    msg = _header(TwistStamped(), t_or_ns, frame_id)
+    msg = _header(_new(TwistStamped, plain), t_or_ns, frame_id)
     _set_vec3(msg.twist.linear, as_vector(v_ned, 3, "current"))
     return msg
 
@@ -256,9 +279,9 @@ def current_to_array(msg: TwistStamped) -> np.ndarray:
 
 
 # --- thrusters -------------------------------------------------------------------------------------------------
-def thrusters_msg(t_or_ns, values, frame_id=BODY_FRAME) -> JointState:
+def thrusters_msg(t_or_ns, values, frame_id=BODY_FRAME, plain=False) -> JointState:
     """sensor_msgs/JointState named thruster_1..8 with `effort` = values (8,)."""
-    msg = _header(JointState(), t_or_ns, frame_id)
+    msg = _header(_new(JointState, plain), t_or_ns, frame_id)
     msg.name = list(THRUSTER_NAMES)
     msg.effort = as_vector(values, N_THRUSTERS, "thrusters effort").tolist()
     return msg
@@ -340,10 +363,10 @@ def _imu_split(idx: tuple):
     return ori, rat, tuple(idx[i] for i in ori), tuple(idx[i] for i in rat)
 
 
-def imu_msg(t_or_ns, indices, z, R, frame_id=BODY_FRAME) -> Imu:
+def imu_msg(t_or_ns, indices, z, R, frame_id=BODY_FRAME, plain=False) -> Imu:
     """sensor_msgs/Imu of any of phi, theta, psi (state 3..5) and p, q, r (state 9..11); no linear acceleration."""
     idx, z, R = _check_measurement(indices, z, R, _IMU_ORI + _IMU_RATE, "imu")
-    msg = _header(Imu(), t_or_ns, frame_id)
+    msg = _header(_new(Imu, plain), t_or_ns, frame_id)
     full = dict(zip(idx, z.tolist()))
     q = msg.orientation
     q.x, q.y, q.z, q.w = euler_to_quaternion(full.get(3, 0.0), full.get(4, 0.0), full.get(5, 0.0))
@@ -371,29 +394,32 @@ def imu_to_measurement(msg: Imu):
     return np.array(idx, dtype=np.intp), np.array([vals[i] for i in idx]), R
 
 
-def depth_msg(t_or_ns, depth, variance, rho, g, p_atm=P_ATM, frame_id=BODY_FRAME) -> FluidPressure:
-    """sensor_msgs/FluidPressure (absolute, Pa) of a depth [m] and its variance [m^2]."""
+def depth_msg(t_or_ns, depth, variance, rho, g, p_atm=None, frame_id=BODY_FRAME,
+              plain=False) -> FluidPressure:
+    """sensor_msgs/FluidPressure (absolute, Pa) of a depth [m] and its variance [m^2]; p_atm None = standard."""
+    from rov_sim.sensors import P_ATM, depth_to_pressure   # here: rov_sim.sensors loads numba (0.6 s of start-up)
     d = as_vector(depth, 1, "depth")[0]
     var = as_vector(variance, 1, "depth variance")[0]
-    msg = _header(FluidPressure(), t_or_ns, frame_id)
-    msg.fluid_pressure = float(depth_to_pressure(d, rho, g, p_atm))
+    msg = _header(_new(FluidPressure, plain), t_or_ns, frame_id)
+    msg.fluid_pressure = float(depth_to_pressure(d, rho, g, P_ATM if p_atm is None else p_atm))
     msg.variance = float(var * (rho * g) ** 2)
     return msg
 
 
-def depth_from_msg(msg: FluidPressure, rho, g, p_atm=P_ATM) -> tuple[float, float]:
-    """-> (depth [m], variance [m^2])."""
+def depth_from_msg(msg: FluidPressure, rho, g, p_atm=None) -> tuple[float, float]:
+    """-> (depth [m], variance [m^2]); p_atm None = standard atmosphere."""
+    from rov_sim.sensors import P_ATM, pressure_to_depth
     p = as_vector(msg.fluid_pressure, 1, "fluid_pressure")[0]
     var = as_vector(msg.variance, 1, "fluid_pressure variance")[0]
     if var < 0:
         raise MessageError(f"fluid_pressure variance must be >= 0, got {var}")
-    return float(pressure_to_depth(p, rho, g, p_atm)), var / (rho * g) ** 2
+    return float(pressure_to_depth(p, rho, g, P_ATM if p_atm is None else p_atm)), var / (rho * g) ** 2
 
 
-def pose_cov_msg(t_or_ns, indices, z, R, frame_id=WORLD_FRAME) -> PoseWithCovarianceStamped:
+def pose_cov_msg(t_or_ns, indices, z, R, frame_id=WORLD_FRAME, plain=False) -> PoseWithCovarianceStamped:
     """geometry_msgs/PoseWithCovarianceStamped of any subset of eta (state 0..5); unmeasured variances = -1."""
     idx, z, R = _check_measurement(indices, z, R, _POSE, "position")
-    msg = _header(PoseWithCovarianceStamped(), t_or_ns, frame_id)
+    msg = _header(_new(PoseWithCovarianceStamped, plain), t_or_ns, frame_id)
     eta = np.zeros(6)
     eta[list(idx)] = z
     _set_pose(msg.pose.pose, eta)
@@ -407,10 +433,10 @@ def pose_cov_to_measurement(msg: PoseWithCovarianceStamped):
     return np.array(idx, dtype=np.intp), eta[idx], R
 
 
-def twist_cov_msg(t_or_ns, indices, z, R, frame_id=BODY_FRAME) -> TwistWithCovarianceStamped:
+def twist_cov_msg(t_or_ns, indices, z, R, frame_id=BODY_FRAME, plain=False) -> TwistWithCovarianceStamped:
     """geometry_msgs/TwistWithCovarianceStamped of any subset of nu (state 6..11), body frame."""
     idx, z, R = _check_measurement(indices, z, R, _TWIST, "dvl")
-    msg = _header(TwistWithCovarianceStamped(), t_or_ns, frame_id)
+    msg = _header(_new(TwistWithCovarianceStamped, plain), t_or_ns, frame_id)
     nu = np.zeros(6)
     nu[[i - 6 for i in idx]] = z
     _set_vec3(msg.twist.twist.linear, nu[:3])
@@ -427,7 +453,7 @@ def twist_cov_to_measurement(msg: TwistWithCovarianceStamped):
 
 
 # --- measurements (rov_sim.sensors.Measurement of one vehicle) <-> instrument messages ------------------------
-def measurements_to_msgs(ns: int, measurements, rho: float, g: float):
+def measurements_to_msgs(ns: int, measurements, rho: float, g: float, plain: bool = False):
     """One plant step's Measurements (batch of one) -> [(topic, message)] in delivery order.
 
     Components sharing a topic at the same step go into one message (imu + compass = one Imu), so a topic
@@ -451,13 +477,13 @@ def measurements_to_msgs(ns: int, measurements, rho: float, g: float):
                 R[o:o + k, o:o + k] = m.R
                 o += k
         if topic == "sensors/depth":
-            msg = depth_msg(t_ns, z, R[0, 0], rho, g)
+            msg = depth_msg(t_ns, z, R[0, 0], rho, g, plain=plain)
         elif topic == "sensors/imu":
-            msg = imu_msg(t_ns, idx, z, R)
+            msg = imu_msg(t_ns, idx, z, R, plain=plain)
         elif topic == "sensors/position":
-            msg = pose_cov_msg(t_ns, idx, z, R)
+            msg = pose_cov_msg(t_ns, idx, z, R, plain=plain)
         else:
-            msg = twist_cov_msg(t_ns, idx, z, R)
+            msg = twist_cov_msg(t_ns, idx, z, R, plain=plain)
         out.append((topic, msg))
     return out
 
@@ -482,6 +508,7 @@ _INSTRUMENT_KEYS: dict[str, str] = {}
 def _split_plan(key: str, idx: tuple):
     """How the components idx of a message on topic `key` split into the instruments of rov_sim.sensors
     (in that table's order): [(name, positions in idx, state indices, angle mask)]; the rest as one more."""
+    from rov_sim.sensors import SENSORS
     pos = {s: i for i, s in enumerate(idx)}
     plan, used = [], set()
     for name, (sidx, angle, _) in SENSORS.items():
@@ -519,15 +546,18 @@ def msg_to_measurements(topic: str, msg, rho: float, g: float):
 
 
 # --- sensors/sync: what the sensors node delivered at one plant step ---------------------------------------------
-def sync_msg(t_ns: int, control: bool, entries):
+def sync_msg(t_ns: int, control: bool, entries, plain: bool = False):
     """diagnostic_msgs/DiagnosticArray stamped with the delivery time: one status 'sensors', message 'control'
     (a control step: the filter publishes its estimate after fusing) or 'substep', and one KeyValue per
     instrument message delivered at that time, in delivery order: key = topic, value = its stamp [ns]."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    msg = DiagnosticArray()
-    msg.header.stamp = stamp(int(t_ns))
-    st = DiagnosticStatus(level=DiagnosticStatus.OK, name="sensors", message="control" if control else "substep",
-                          hardware_id="rov_sim")
+    if plain:
+        DiagnosticArray, DiagnosticStatus, KeyValue = (cdr.PLAIN[f"diagnostic_msgs/msg/{n}"] for n in (
+            "DiagnosticArray", "DiagnosticStatus", "KeyValue"))
+    else:
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    msg = _header(DiagnosticArray(), int(t_ns), "")
+    st = DiagnosticStatus(level=b"\x00", name="sensors", message="control" if control else "substep",
+                          hardware_id="rov_sim")   # level OK
     st.values = [KeyValue(key=topic, value=str(int(ns))) for topic, ns in entries]
     msg.status = [st]
     return msg

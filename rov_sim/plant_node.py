@@ -112,11 +112,11 @@ class PlantNode(nc.RovNode):
     def publish_state(self, k, j):
         t = self.t_of(k, j)
         x = self.plant.x[0]
-        self.pubs["odometry/truth"].publish(rio.odometry_msg(t, x[:6], x[6:]))   # first: the step's critical path
-        self.pubs["/clock"].publish(rio.clock_msg(t))
+        self.pubs["odometry/truth"].publish(rio.odometry_msg(t, x[:6], x[6:], plain=True))   # first: the step's critical path
+        self.pubs["/clock"].publish(rio.clock_msg(t, plain=True))
         if j == 0:
             vc = self.faults.current(t, self.current.velocity(t))
-            self.pubs["current/truth"].publish(rio.current_msg(t, np.asarray(vc).reshape(-1)))
+            self.pubs["current/truth"].publish(rio.current_msg(t, np.asarray(vc).reshape(-1), plain=True))
 
     def plant_step(self, k, j, V):
         t = self.t_of(k, j)
@@ -126,7 +126,7 @@ class PlantNode(nc.RovNode):
         self.plant.step(V, vc, **self.faults.plant_kwargs(t))
         self.thr += self.plant.thrust[0]
         if j == self.g.n_sub - 1:
-            self.pubs["thrusters/state"].publish(rio.thrusters_msg(self.t_of(k), self.thr / self.g.n_sub))
+            self.pubs["thrusters/state"].publish(rio.thrusters_msg(self.t_of(k), self.thr / self.g.n_sub, plain=True))
             self.thr[:] = 0.0
 
     # --- lockstep -----------------------------------------------------------------------------------------------
