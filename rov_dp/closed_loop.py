@@ -251,8 +251,8 @@ def simulate(scenario=None, controller: str = "l1", duration=None, seed=None, ba
     stability: add the per-loop stability report (slower: eigenvalue analyses) under 'stability';
     x0: initial state (12,) or per member (N, 12) instead of the scenario's (the filter starts there too);
     fast: when nothing can change between control steps (constant current, no fault events, every sensor due
-    only on the control grid without delay) advance the plant a whole period in one kernel call (identical
-    results, far less Python overhead); False steps it one plant step at a time as in step 5.
+    only on the control grid without delay) advance the plant a whole period in one kernel call (the same
+    results to round-off, far less Python overhead); False steps it one plant step at a time as in step 5.
 
     Signals (N = batch, K = control steps): t (K,); eta_true, nu_true, reference, r_1, tau, tau_achieved
     (N, K, 6); x_filtered (N, K, 12); V, thrust (N, K, 8); current (N, K, 3); ok_t (N, K); ok, j_ga (N,);

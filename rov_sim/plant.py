@@ -8,7 +8,10 @@ Per plant step (dt, default 0.01 s, below the thruster poles at ~13 and ~91 rad/
   x     = RK4(x, tau, V_c, dt)                 vehicle.py (Fossen Eq. 3 with currents)
 
 One fused numba kernel does all of it for every vehicle of a batch; `step(n=...)` runs n steps per call when
-the inputs are held. Two compilations of that kernel exist, serial and prange over vehicles; they run the same
+the inputs are held: the thrusters are linear with a held input, so their forces over the n steps and their
+final state come in closed form from tables of the recursion (ThrusterDynamics.held_input_tables; equal to
+stepping them one at a time to round-off), and a step costs the RK4 of the vehicle and 6 (m + 1) multiply-adds
+for the wrench instead of the 8-thruster state update (0.9 -> 0.7 us per vehicle-step, measured). Two compilations of that kernel exist, serial and prange over vehicles; they run the same
 per-vehicle code and give bit-identical results. For a batch >= PARALLEL_MIN_BATCH the plant times its calls
 and uses whichever is faster now (`_KernelChooser`): on an idle 2-core machine the parallel one halves the time,
 but when other processes load the cores the threads wait for each other at every call and it is 3-4x SLOWER
@@ -24,94 +27,88 @@ from numba import njit, prange
 
 from .params import VehicleParams, load_vehicle
 from .thrusters import ThrusterModel
-from .vehicle import GimbalLockError, Vehicle, _rk4_one
+from .vehicle import _FM, GimbalLockError, Vehicle, _rk4, _t12
 
 PARALLEL_MIN_BATCH = 16  # below this the thread start-up costs more than it saves (measured)
 PARALLEL_CHUNK = 1      # vehicles per work item of the parallel kernel (see _plant_batch_parallel)
 PROBE_MIN, PROBE_MAX, PROBE_BURST = 32, 256, 2   # tries of the slower kernel (see _KernelChooser)
 
 
-@njit(cache=True, fastmath=True, inline="always")
-def _plant_one(x, z, u, vc, ext, dt, Ad, Bd, Em, Fm, Tc,
-               Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, ws, k, xs, tau, xo, zo, fo):
-    """One plant step of one vehicle from the static thrusts u (module docstring); False at the pitch
-    singularity."""
-    nt = u.shape[0]
-    m = z.shape[1]
-    for j in range(6):
-        tau[j] = ext[j]
-    for i in range(nt):
-        ui = u[i]
-        f = Fm * ui
-        for a in range(m):
-            f += Em[a] * z[i, a]
-        for a in range(m):
-            acc = Bd[a] * ui
-            for b in range(m):
-                acc += Ad[a, b] * z[i, b]
-            zo[i, a] = acc
-        fo[i] = f
-        for j in range(6):
-            tau[j] += Tc[j, i] * f
-    return _rk4_one(x, tau, vc, dt, Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, ws, k, xs, xo)
+@njit(cache=True, fastmath=_FM)
+def _plant_member(x, z, V, vc, ext, eff, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, xo, zo, fo, tauo):
+    """nsteps plant steps of one vehicle with everything held (module docstring); fo / tauo are the means over
+    the steps. False at the pitch singularity: the vehicle is then frozen at its state before the failing step.
 
-
-@njit(cache=True, fastmath=True, inline="always")
-def _plant_member(x, z, V, vc, ext, eff, dt, nsteps, c, Ad, Bd, Em, Fm, Tc,
-                  Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, xo, zo, fo, tauo):
-    """nsteps plant steps of one vehicle with everything held; fo / tauo are the means over the steps."""
-    nt = V.shape[0]
-    ws = np.empty(18)
-    k = np.empty((4, 12))
-    xs = np.empty(12)
-    tau = np.empty(6)
-    f = np.empty(nt)
-    u = np.empty(nt)
+    The thrusters are linear and their input is held, so their state and mean forces over the steps follow in
+    closed form from z[0] (ThrusterDynamics.held_input_tables: A, beta, e, d and prefix sums ecum, dcum):
+    tau_s = ext + (Tc z[0]) e_s + (Tc u) d_s costs 6 (m + 1) multiply-adds per step."""
+    nt, m = z.shape
+    w = np.empty(nt + 6 * (m + 2))              # one scratch block: u, Tc z[0] (6, m), Tc u, tau
+    u = w[:nt]
+    P = w[nt:nt + 6 * m].reshape((6, m))
+    q = w[nt + 6 * m:nt + 6 * m + 6]
+    tau = w[nt + 6 * m + 6:]
     for i in range(nt):         # static map of the held (saturated) commands: once, not once per step
         v = min(1.0, max(-1.0, V[i]))
         v2 = v * v
         u[i] = eff[i] * v * (c[4] + v2 * (c[3] + v2 * (c[2] + v2 * (c[1] + v2 * c[0]))))
-    xa = x.copy()
-    za = z.copy()
-    fo[:] = 0.0
-    tauo[:] = 0.0
-    ok = True
-    for s in range(nsteps):
-        ok = _plant_one(xa, za, u, vc, ext, dt, Ad, Bd, Em, Fm, Tc,
-                        Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, ws, k, xs, tau, xo, zo, f)
-        for i in range(nt):
-            fo[i] += f[i]
-        for j in range(6):
-            tauo[j] += tau[j]
-        if not ok:
-            xo[:] = xa  # frozen where it failed
-            zo[:, :] = za
-            break
-        if s + 1 < nsteps:
-            xa[:] = xo
-            za[:, :] = zo
-    inv = 1.0 / nsteps  # mean over the steps requested (a frozen vehicle counts its steps until the failure)
-    for i in range(nt):
-        fo[i] *= inv
     for j in range(6):
-        tauo[j] *= inv
+        qj = 0.0
+        for i in range(nt):
+            qj += Tc[j, i] * u[i]
+        q[j] = qj
+        for a in range(m):
+            pa = 0.0
+            for i in range(nt):
+                pa += Tc[j, i] * z[i, a]
+            P[j, a] = pa
+    tauo[:] = 0.0
+    xt = _t12(x)
+    vct = (vc[0], vc[1], vc[2])
+    ok = True
+    s = 0
+    while s < nsteps:
+        for j in range(6):
+            tj = ext[j] + q[j] * d[s]
+            for a in range(m):
+                tj += P[j, a] * e[s, a]
+            tau[j] = tj
+            tauo[j] += tj
+        ok, xt = _rk4(xt, (tau[0], tau[1], tau[2], tau[3], tau[4], tau[5]), vct, dt, C)
+        if not ok:              # frozen where it failed: x and z of the start of step s
+            break
+        s += 1
+    last = min(s, nsteps - 1)   # the steps whose forces count in the means: 0 .. last
+    for i in range(nt):
+        ui = u[i]
+        fi = dcum[last] * ui
+        for a in range(m):
+            fi += ecum[last, a] * z[i, a]
+            acc = beta[s, a] * ui
+            for b in range(m):
+                acc += A[s, a, b] * z[i, b]
+            zo[i, a] = acc
+        fo[i] = fi / nsteps     # mean over the steps requested (a frozen vehicle counts its steps until the failure)
+    for i in range(12):
+        xo[i] = xt[i]
+    for j in range(6):
+        tauo[j] /= nsteps
     return ok
 
 
-@njit(cache=True, fastmath=True)
-def _plant_batch_serial(X, Z, V, VC, EXT, EFF, dt, nsteps, c, Ad, Bd, Em, Fm, Tc,
-                        Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, XO, ZO, FO, TAU, OK):
+@njit(cache=True, fastmath=_FM)
+def _plant_batch_serial(X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO, TAU, OK):
     for n in range(X.shape[0]):
-        OK[n] = _plant_member(X[n], Z[n], V[n], VC[n], EXT[n], EFF[n], dt, nsteps, c, Ad, Bd, Em, Fm, Tc,
-                              Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, XO[n], ZO[n], FO[n], TAU[n])
+        OK[n] = _plant_member(X[n], Z[n], V[n], VC[n], EXT[n], EFF[n], dt, nsteps, c, A, beta, e, d, ecum, dcum,
+                              Tc, C, XO[n], ZO[n], FO[n], TAU[n])
 
 
-@njit(cache=True, fastmath=True, parallel=True)
-def _plant_batch_parallel(X, Z, V, VC, EXT, EFF, dt, nsteps, c, Ad, Bd, Em, Fm, Tc,
-                          Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, XO, ZO, FO, TAU, OK):
+@njit(cache=True, fastmath=_FM, parallel=True)
+def _plant_batch_parallel(X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO, TAU,
+                          OK):
     for n in prange(X.shape[0]):
-        OK[n] = _plant_member(X[n], Z[n], V[n], VC[n], EXT[n], EFF[n], dt, nsteps, c, Ad, Bd, Em, Fm, Tc,
-                              Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, XO[n], ZO[n], FO[n], TAU[n])
+        OK[n] = _plant_member(X[n], Z[n], V[n], VC[n], EXT[n], EFF[n], dt, nsteps, c, A, beta, e, d, ecum, dcum,
+                              Tc, C, XO[n], ZO[n], FO[n], TAU[n])
 
 
 class _KernelChooser:
@@ -194,10 +191,9 @@ class Plant:
         self.vehicle = Vehicle(self.params)
         self.thrusters = ThrusterModel(self.params, self.dt)
         self.n_thrusters = self.thrusters.n
-        d = self.thrusters.dynamics
-        self._thr_args = (np.ascontiguousarray(self.thrusters.coeffs), np.ascontiguousarray(d.Ad),
-                          np.ascontiguousarray(d.Bd), np.ascontiguousarray(d.Em), float(d.Fm),
-                          np.ascontiguousarray(self.thrusters.T))
+        self._coeffs = np.ascontiguousarray(self.thrusters.coeffs)
+        self._T = np.ascontiguousarray(self.thrusters.T)
+        self._tables = {}       # n -> ThrusterDynamics.held_input_tables(n)
         self._chooser = (_KernelChooser() if self.batch >= PARALLEL_MIN_BATCH and numba.config.NUMBA_NUM_THREADS > 1
                          else None)
         self._kernel = _plant_batch_serial   # with a chooser: the kernel of the last call
@@ -233,7 +229,12 @@ class Plant:
         ext = self._zeros6 if tau_ext is None else _batch_array(tau_ext, (N, 6), ext_b)
         eff = self._ones if efficiency is None else _batch_array(efficiency, (N, nt), eff_b)
         xo, zo = self._buf
-        args = (self.x, self.z, V, vc, ext, eff, self.dt, n, *self._thr_args, *self.vehicle.kernel_args,
+        tab = self._tables.get(n)
+        if tab is None:
+            if len(self._tables) > 16:
+                self._tables.clear()
+            tab = self._tables[n] = self.thrusters.dynamics.held_input_tables(n)
+        args = (self.x, self.z, V, vc, ext, eff, self.dt, n, self._coeffs, *tab, self._T, *self.vehicle.kernel_args,
                 xo, zo, self.thrust, self.tau, self.ok)
         ch = self._chooser
         if ch is None:

@@ -228,6 +228,23 @@ class ThrusterDynamics:
         self.order = n
         self.dc_gain = float(-(C @ np.linalg.solve(A, B))[0, 0])
 
+    def held_input_tables(self, n: int):
+        """The recursion above solved for an input u held over n steps, as tables of s = 0 .. n:
+            z[s] = A_s z[0] + beta_s u,   f_mean[s] = e_s . z[0] + d_s u,
+        A_s = Ad^s (n+1, m, m), beta_s = sum_{k<s} Ad^k Bd (n+1, m), e_s = (Ad^s)^T Em (n, m), d_s = Em beta_s + Fm
+        (n,), and the prefix sums of e and d (for means over the first s steps). The plant kernel uses them so a
+        step costs a few multiply-adds per wrench component instead of the full thruster state update."""
+        m = self.order
+        A = np.empty((n + 1, m, m))
+        beta = np.empty((n + 1, m))
+        A[0], beta[0] = np.eye(m), 0.0
+        for s in range(n):
+            A[s + 1] = self.Ad @ A[s]
+            beta[s + 1] = self.Ad @ beta[s] + self.Bd
+        e = np.ascontiguousarray(np.einsum("sba,b->sa", A[:n], self.Em))
+        d = beta[:n] @ self.Em + self.Fm
+        return A, beta, e, d, np.cumsum(e, axis=0), np.cumsum(d)
+
     def initial_state(self, batch_shape=(), n_thrusters: int = 8) -> np.ndarray:
         return np.zeros(tuple(batch_shape) + (n_thrusters, self.order))
 

@@ -7,9 +7,12 @@ state x = [eta; nu] (12), eta = (x, y, z, phi, theta, psi) NED, nu = (u, v, w, p
 The current is a NED velocity V_c, rotated into the body frame, irrotational; for V_c constant over a step
 its body-frame derivative is nu_c_dot = [-omega x v_c; 0]. D(nu_r) = D_l + D_q |nu_r| (diagonal).
 
-The per-vehicle derivative `_deriv` is a fused, allocation-free version of the building blocks in gnc.py
-(Rzyx, Tzyx, coriolis_times, gvect); test_vehicle.py pins the two equal. Everything takes a leading batch axis:
-one vehicle is a batch of one, the GA's population is a batch of N, through the same kernel.
+The per-vehicle derivative `_f` (and `_rk4` on it) is a fused version of the building blocks in gnc.py (Rzyx,
+Tzyx, coriolis_times, gvect) written in scalars and tuples: no arrays, no scratch memory, no libm call (sin/cos
+by polynomial, `_sincos`), so a whole RK4 step of a vehicle stays in registers — ~4x faster than the array
+version it replaced (0.55 vs 2.1 us per vehicle-step, measured). test_vehicle.py pins it to gnc. Everything takes
+a leading batch axis: one vehicle is a batch of one, the GA's population is a batch of N, through the same
+kernel (rov_sim.plant fuses it with the thrusters).
 """
 from __future__ import annotations
 
@@ -24,34 +27,67 @@ class GimbalLockError(FloatingPointError):
     """theta reached +-pi/2, where the zyx Euler-angle kinematics are singular."""
 
 
-@njit(cache=True, fastmath=True)
-def _coriolis_sub(M, n, rhs, sign):
-    """rhs += sign * C(n) n for symmetric M in the skew-symmetric form [n2 x a; n1 x a + n2 x b]."""
-    a0 = a1 = a2 = b0 = b1 = b2 = 0.0
-    for j in range(6):
-        a0 += M[0, j] * n[j]
-        a1 += M[1, j] * n[j]
-        a2 += M[2, j] * n[j]
-        b0 += M[3, j] * n[j]
-        b1 += M[4, j] * n[j]
-        b2 += M[5, j] * n[j]
-    rhs[0] += sign * (n[4] * a2 - n[5] * a1)
-    rhs[1] += sign * (n[5] * a0 - n[3] * a2)
-    rhs[2] += sign * (n[3] * a1 - n[4] * a0)
-    rhs[3] += sign * (n[1] * a2 - n[2] * a1 + n[4] * b2 - n[5] * b1)
-    rhs[4] += sign * (n[2] * a0 - n[0] * a2 + n[5] * b0 - n[3] * b2)
-    rhs[5] += sign * (n[0] * a1 - n[1] * a0 + n[3] * b1 - n[4] * b0)
+# --- the equation of motion, one vehicle per call, in scalars (no arrays, no libm): the batch loops that call it
+# hold everything in registers and LLVM vectorises them across vehicles (SIMD lanes = vehicles).
+# No 'reassoc' in the fast-math flags: the Cody-Waite reduction in _sincos must be evaluated as written.
+_FM = {"nsz", "arcp", "contract"}
+# Cephes' minimax polynomials for sin / cos on [-pi/4, pi/4] (sin.c, ~1 ulp) and fdlibm's 33-bit split of pi/2
+# (q * _PIO2_1 and q * _PIO2_2 exact for |q| < 2^20, i.e. |angle| < 1.6e6 rad).
+_S = (1.58962301576546568060e-10, -2.50507477628578072866e-8, 2.75573136213857245213e-6,
+      -1.98412698295895385996e-4, 8.33333333332211858878e-3, -1.66666666666666307295e-1)
+_C = (-1.13585365213876817300e-11, 2.08757008419747316778e-9, -2.75573141792967388112e-7,
+      2.48015872888517045348e-5, -1.38888888888730564116e-3, 4.16666666666665929218e-2)
+_TWO_OVER_PI = 0.636619772367581343076
+_PIO2_1, _PIO2_2, _PIO2_3 = 1.57079632673412561417e+00, 6.07710050630396597660e-11, 2.02226624871116645580e-21
+# offsets of the model constants in the packed vector Vehicle.consts
+_MI, _MRB, _MA, _DL, _DQ, _W, _B, _RG, _RB, _NCONST = 0, 36, 72, 108, 114, 120, 121, 122, 125, 128
 
 
-@njit(cache=True, fastmath=True)
-def _deriv(x, tau, vcn, Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, ws, dx):
-    """dx = f(x, tau, V_c) for one vehicle; ws is a scratch vector (>= 18). Returns False at gimbal lock."""
-    phi, th, psi = x[3], x[4], x[5]
-    cphi, sphi = np.cos(phi), np.sin(phi)
-    cth, sth = np.cos(th), np.sin(th)
-    cpsi, spsi = np.cos(psi), np.sin(psi)
-    if abs(cth) <= GIMBAL_COS_TOL:
-        return False
+@njit(cache=True, fastmath=_FM, inline="always")
+def _sincos(a):
+    """(sin a, cos a) in plain arithmetic (a libm call would stop the vectorisation of the batch loop)."""
+    q = np.floor(a * _TWO_OVER_PI + 0.5)
+    r = ((a - q * _PIO2_1) - q * _PIO2_2) - q * _PIO2_3        # r in [-pi/4, pi/4]
+    z = r * r
+    s = r + r * z * (((((_S[0] * z + _S[1]) * z + _S[2]) * z + _S[3]) * z + _S[4]) * z + _S[5])
+    c = 1.0 - 0.5 * z + z * z * (((((_C[0] * z + _C[1]) * z + _C[2]) * z + _C[3]) * z + _C[4]) * z + _C[5])
+    k = np.int64(q) & 3                                         # quadrant
+    sn = c if k & 1 else s
+    cs = s if k & 1 else c
+    sn = -sn if k & 2 else sn
+    cs = -cs if (k + 1) & 2 else cs
+    return sn, cs
+
+
+@njit(cache=True, fastmath=_FM, inline="always")
+def _mv6(C, o, a0, a1, a2, a3, a4, a5):
+    """M a for the row-major 6x6 matrix M = C[o:o+36]."""
+    return (C[o] * a0 + C[o + 1] * a1 + C[o + 2] * a2 + C[o + 3] * a3 + C[o + 4] * a4 + C[o + 5] * a5,
+            C[o + 6] * a0 + C[o + 7] * a1 + C[o + 8] * a2 + C[o + 9] * a3 + C[o + 10] * a4 + C[o + 11] * a5,
+            C[o + 12] * a0 + C[o + 13] * a1 + C[o + 14] * a2 + C[o + 15] * a3 + C[o + 16] * a4 + C[o + 17] * a5,
+            C[o + 18] * a0 + C[o + 19] * a1 + C[o + 20] * a2 + C[o + 21] * a3 + C[o + 22] * a4 + C[o + 23] * a5,
+            C[o + 24] * a0 + C[o + 25] * a1 + C[o + 26] * a2 + C[o + 27] * a3 + C[o + 28] * a4 + C[o + 29] * a5,
+            C[o + 30] * a0 + C[o + 31] * a1 + C[o + 32] * a2 + C[o + 33] * a3 + C[o + 34] * a4 + C[o + 35] * a5)
+
+
+@njit(cache=True, fastmath=_FM, inline="always")
+def _coriolis(C, o, n0, n1, n2, n3, n4, n5):
+    """C(n) n for the symmetric 6x6 M = C[o:o+36], skew-symmetric form [n2 x a; n1 x a + n2 x b], (a; b) = M n."""
+    a0, a1, a2, b0, b1, b2 = _mv6(C, o, n0, n1, n2, n3, n4, n5)
+    return (n4 * a2 - n5 * a1, n5 * a0 - n3 * a2, n3 * a1 - n4 * a0,
+            n1 * a2 - n2 * a1 + n4 * b2 - n5 * b1,
+            n2 * a0 - n0 * a2 + n5 * b0 - n3 * b2,
+            n0 * a1 - n1 * a0 + n3 * b1 - n4 * b0)
+
+
+@njit(cache=True, fastmath=_FM)
+def _f(x, tau, vcn, C):
+    """(ok, x_dot) for one vehicle: x a 12-tuple, tau a 6-tuple, NED current vcn a 3-tuple, C = Vehicle.consts.
+    ok is False at gimbal lock (|cos theta| <= GIMBAL_COS_TOL); x_dot is then meaningless."""
+    sphi, cphi = _sincos(x[3])
+    sth, cth = _sincos(x[4])
+    spsi, cpsi = _sincos(x[5])
+    ok = abs(cth) > GIMBAL_COS_TOL
     # Rzyx, Fossen Eq. (2.18)
     r00 = cpsi * cth
     r01 = -spsi * cphi + cpsi * sth * sphi
@@ -62,94 +98,105 @@ def _deriv(x, tau, vcn, Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, ws, dx):
     r20 = -sth
     r21 = cth * sphi
     r22 = cth * cphi
-    nu = ws[0:6]
-    nr = ws[6:12]
-    rhs = ws[12:18]
-    for k in range(6):
-        nu[k] = x[6 + k]
-        nr[k] = x[6 + k]
+    u, v, w, p, q, r = x[6], x[7], x[8], x[9], x[10], x[11]
     # body-frame current v_c = R^T V_c and its derivative -omega x v_c (V_c constant in NED)
     vcx = r00 * vcn[0] + r10 * vcn[1] + r20 * vcn[2]
     vcy = r01 * vcn[0] + r11 * vcn[1] + r21 * vcn[2]
     vcz = r02 * vcn[0] + r12 * vcn[1] + r22 * vcn[2]
-    nr[0] -= vcx
-    nr[1] -= vcy
-    nr[2] -= vcz
-    p, q, r = nu[3], nu[4], nu[5]
+    ur, vr, wr = u - vcx, v - vcy, w - vcz
     dvx = -(q * vcz - r * vcy)
     dvy = -(r * vcx - p * vcz)
     dvz = -(p * vcy - q * vcx)
-    for k in range(6):
-        # tau - D(nu_r) nu_r + M_A nu_c_dot
-        rhs[k] = tau[k] - (Dl[k] + Dq[k] * abs(nr[k])) * nr[k] + Ma[k, 0] * dvx + Ma[k, 1] * dvy + Ma[k, 2] * dvz
-    _coriolis_sub(Mrb, nu, rhs, -1.0)
-    _coriolis_sub(Ma, nr, rhs, -1.0)
+    # M_A nu_c_dot (nu_c_dot = [dv; 0])
+    ma = _mv6(C, _MA, dvx, dvy, dvz, 0.0, 0.0, 0.0)
+    crb = _coriolis(C, _MRB, u, v, w, p, q, r)
+    ca = _coriolis(C, _MA, ur, vr, wr, p, q, r)
     # restoring forces g(eta), Fossen Eq. (4.6)
+    W, B = C[_W], C[_B]
     wb = W - B
-    gx = rg[0] * W - rb[0] * B
-    gy = rg[1] * W - rb[1] * B
-    gz = rg[2] * W - rb[2] * B
-    rhs[0] -= wb * sth
-    rhs[1] -= -wb * cth * sphi
-    rhs[2] -= -wb * cth * cphi
-    rhs[3] -= -gy * cth * cphi + gz * cth * sphi
-    rhs[4] -= gz * sth + gx * cth * cphi
-    rhs[5] -= -gx * cth * sphi - gy * sth
-    for i in range(6):
-        acc = 0.0
-        for j in range(6):
-            acc += Minv[i, j] * rhs[j]
-        dx[6 + i] = acc
-    u, v, w = nu[0], nu[1], nu[2]
-    dx[0] = r00 * u + r01 * v + r02 * w
-    dx[1] = r10 * u + r11 * v + r12 * w
-    dx[2] = r20 * u + r21 * v + r22 * w
+    gx = C[_RG] * W - C[_RB] * B
+    gy = C[_RG + 1] * W - C[_RB + 1] * B
+    gz = C[_RG + 2] * W - C[_RB + 2] * B
+    g = (wb * sth, -wb * cth * sphi, -wb * cth * cphi, -gy * cth * cphi + gz * cth * sphi,
+         gz * sth + gx * cth * cphi, -gx * cth * sphi - gy * sth)
+    nr = (ur, vr, wr, p, q, r)
+    # tau - D(nu_r) nu_r + M_A nu_c_dot - C_RB(nu) nu - C_A(nu_r) nu_r - g(eta)
+    h0 = tau[0] - (C[_DL] + C[_DQ] * abs(nr[0])) * nr[0] + ma[0] - crb[0] - ca[0] - g[0]
+    h1 = tau[1] - (C[_DL + 1] + C[_DQ + 1] * abs(nr[1])) * nr[1] + ma[1] - crb[1] - ca[1] - g[1]
+    h2 = tau[2] - (C[_DL + 2] + C[_DQ + 2] * abs(nr[2])) * nr[2] + ma[2] - crb[2] - ca[2] - g[2]
+    h3 = tau[3] - (C[_DL + 3] + C[_DQ + 3] * abs(nr[3])) * nr[3] + ma[3] - crb[3] - ca[3] - g[3]
+    h4 = tau[4] - (C[_DL + 4] + C[_DQ + 4] * abs(nr[4])) * nr[4] + ma[4] - crb[4] - ca[4] - g[4]
+    h5 = tau[5] - (C[_DL + 5] + C[_DQ + 5] * abs(nr[5])) * nr[5] + ma[5] - crb[5] - ca[5] - g[5]
+    a = _mv6(C, _MI, h0, h1, h2, h3, h4, h5)
     # Tzyx, Fossen Eq. (2.41)
-    dx[3] = p + (sphi * q + cphi * r) * sth / cth
-    dx[4] = cphi * q - sphi * r
-    dx[5] = (sphi * q + cphi * r) / cth
-    return True
+    e = sphi * q + cphi * r
+    return ok, (r00 * u + r01 * v + r02 * w, r10 * u + r11 * v + r12 * w, r20 * u + r21 * v + r22 * w,
+                p + e * sth / cth, cphi * q - sphi * r, e / cth, a[0], a[1], a[2], a[3], a[4], a[5])
 
 
-@njit(cache=True, fastmath=True)
-def _rk4_one(x, tau, vcn, dt, Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, ws, k, xs, out):
-    """Classic RK4 of one vehicle with tau and V_c held over the step (zero-order hold)."""
-    k1, k2, k3, k4 = k[0], k[1], k[2], k[3]
-    ok = _deriv(x, tau, vcn, Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, ws, k1)
-    for i in range(12):
-        xs[i] = x[i] + 0.5 * dt * k1[i]
-    ok = ok and _deriv(xs, tau, vcn, Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, ws, k2)
-    for i in range(12):
-        xs[i] = x[i] + 0.5 * dt * k2[i]
-    ok = ok and _deriv(xs, tau, vcn, Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, ws, k3)
-    for i in range(12):
-        xs[i] = x[i] + dt * k3[i]
-    ok = ok and _deriv(xs, tau, vcn, Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, ws, k4)
-    if not ok:
-        for i in range(12):  # freeze the vehicle rather than write NaN; the caller is told
-            out[i] = x[i]
-        return False
-    for i in range(12):
-        out[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    return True
+@njit(cache=True, fastmath=_FM, inline="always")
+def _axpy12(x, h, k):
+    """x + h k for 12-tuples."""
+    return (x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3], x[4] + h * k[4],
+            x[5] + h * k[5], x[6] + h * k[6], x[7] + h * k[7], x[8] + h * k[8], x[9] + h * k[9],
+            x[10] + h * k[10], x[11] + h * k[11])
 
 
-@njit(cache=True, fastmath=True)
-def _deriv_batch(X, TAU, VC, Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, OUT, OK):
-    ws = np.empty(18)
+@njit(cache=True, fastmath=_FM, inline="always")
+def _sel12(ok, y, x):
+    """y if ok else x, element by element (a select, not a branch: the batch loop stays vectorisable)."""
+    return (y[0] if ok else x[0], y[1] if ok else x[1], y[2] if ok else x[2], y[3] if ok else x[3],
+            y[4] if ok else x[4], y[5] if ok else x[5], y[6] if ok else x[6], y[7] if ok else x[7],
+            y[8] if ok else x[8], y[9] if ok else x[9], y[10] if ok else x[10], y[11] if ok else x[11])
+
+
+@njit(cache=True, fastmath=_FM, inline="always")
+def _rk4(x, tau, vcn, dt, C):
+    """(ok, x(t + dt)): classic RK4 of one vehicle with tau and V_c held over the step (zero-order hold);
+    at gimbal lock ok is False and the state returned is x itself (frozen, never NaN)."""
+    ok1, k1 = _f(x, tau, vcn, C)
+    ok2, k2 = _f(_axpy12(x, 0.5 * dt, k1), tau, vcn, C)
+    ok3, k3 = _f(_axpy12(x, 0.5 * dt, k2), tau, vcn, C)
+    ok4, k4 = _f(_axpy12(x, dt, k3), tau, vcn, C)
+    ok = ok1 and ok2 and ok3 and ok4
+    h = dt / 6.0
+    return ok, _sel12(ok, (x[0] + h * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+                x[1] + h * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+                x[2] + h * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+                x[3] + h * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+                x[4] + h * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+                x[5] + h * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+                x[6] + h * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
+                x[7] + h * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
+                x[8] + h * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
+                x[9] + h * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
+                x[10] + h * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
+                x[11] + h * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11])), x)
+
+
+@njit(cache=True, inline="always")
+def _t12(a):
+    return (a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11])
+
+
+@njit(cache=True, fastmath=_FM)
+def _deriv_batch(X, TAU, VC, C, OUT, OK):
     for n in range(X.shape[0]):
-        OK[n] = _deriv(X[n], TAU[n], VC[n], Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, ws, OUT[n])
-        if not OK[n]:
-            OUT[n, :] = np.nan * 0.0  # zero derivative, flagged
+        t, v = TAU[n], VC[n]
+        ok, d = _f(_t12(X[n]), (t[0], t[1], t[2], t[3], t[4], t[5]), (v[0], v[1], v[2]), C)
+        OK[n] = ok
+        for i in range(12):
+            OUT[n, i] = d[i] if ok else 0.0  # zero derivative, flagged
 
 
-@njit(cache=True, fastmath=True)
-def _rk4_batch(X, TAU, VC, dt, Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, OUT, OK):
-    ws = np.empty(18)
-    k = np.empty((4, 12))
-    xs = np.empty(12)
+@njit(cache=True, fastmath=_FM)
+def _rk4_batch(X, TAU, VC, dt, C, OUT, OK):
     for n in range(X.shape[0]):
-        OK[n] = _rk4_one(X[n], TAU[n], VC[n], dt, Minv, Mrb, Ma, Dl, Dq, W, B, rg, rb, ws, k, xs, OUT[n])
+        t, v = TAU[n], VC[n]
+        ok, y = _rk4(_t12(X[n]), (t[0], t[1], t[2], t[3], t[4], t[5]), (v[0], v[1], v[2]), dt, C)
+        OK[n] = ok
+        for i in range(12):
+            OUT[n, i] = y[i]
 
 
 def _as_batch(a, width, name):
@@ -174,11 +221,14 @@ class Vehicle:
         self.B = float(params.buoyancy)
         self.r_g = np.ascontiguousarray(params.r_g, dtype=float)
         self.r_b = np.ascontiguousarray(params.r_b, dtype=float)
+        self.consts = np.concatenate([self.Minv.ravel(), self.M_RB.ravel(), self.M_A.ravel(), self.D_l, self.D_q,
+                                      [self.W, self.B], self.r_g, self.r_b])
+        assert self.consts.shape == (_NCONST,)
 
     @property
     def kernel_args(self):
-        """The packed model arrays in the order the numba kernels take them (for fused plant kernels)."""
-        return (self.Minv, self.M_RB, self.M_A, self.D_l, self.D_q, self.W, self.B, self.r_g, self.r_b)
+        """The model constants as the numba kernels take them (one packed vector, see _MI ... _RB)."""
+        return (self.consts,)
 
     def _broadcast(self, x, tau, v_c):
         x = np.asarray(x, dtype=float)

@@ -227,8 +227,9 @@ def test_paper_comparison_xy_offset_is_the_algebraic_half_cancellation(paper, l1
 def test_one_kernel_call_per_period_is_identical(l1_setup):
     a = simulate(setup=l1_setup, duration=3.0)
     b = simulate(setup=l1_setup, duration=3.0, fast=False)
+    # the n-step plant call solves the thrusters' held-input recursion in closed form: equal to round-off
     for name in ("eta_true", "x_filtered", "tau", "V", "current"):
-        np.testing.assert_array_equal(a[name], b[name])
+        np.testing.assert_allclose(a[name], b[name], rtol=1e-9, atol=1e-13)
     np.testing.assert_allclose(a["thrust"], b["thrust"], atol=1e-12)
 
 

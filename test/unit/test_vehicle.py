@@ -23,7 +23,7 @@ def test_coriolis_matrices_are_skew_in_effect(params):
 
 
 def test_fused_kernel_equals_fossen_building_blocks(params, vehicle):
-    """vehicle._deriv is a fused rewrite of gnc's functions; both must give the same x_dot."""
+    """vehicle._f is a fused rewrite of gnc's functions; both must give the same x_dot."""
     W, B = params.weight, params.buoyancy
     for _ in range(50):
         x = rng.normal(scale=0.5, size=12)
