@@ -16,7 +16,7 @@ odometry/truth,        x = [eta; nu] (12,)                 frame map_ned, child 
 odometry/filtered                                          |q| (renormalised within 5 %), position, velocity,
                                                            covariances finite
 reference              eta_r (6,)                          frame map_ned, finite, |q|, position
-sensors/imu            the message                         frame base_link_frd, |q|, angular velocity,
+sensors/imu            ros_io.msg_to_measurements list     frame base_link_frd, |q|, angular velocity,
 sensors/depth                                              pressure range, variance >= 0, depth range
 sensors/dvl                                                frame base_link_frd, linear velocity
 sensors/position                                           frame map_ned, |q|, position
@@ -186,8 +186,9 @@ class Guard:
                                             self.limits.quat_fix)
             if qn is None:
                 return None, r
-        rio.msg_to_measurements(key, msg, self.rho, self.g)   # the decoder renormalises the quaternion itself
-        return msg, r
+        # decodable (covariances, -1 markers); the decoder renormalises the quaternion itself. The result is the
+        # value: the filter fuses exactly what was checked, decoded once.
+        return rio.msg_to_measurements(key, msg, self.rho, self.g), r
 
     def _sensors_imu(self, msg):
         w = msg.angular_velocity
@@ -202,7 +203,7 @@ class Guard:
         if r is None:
             d, _ = rio.depth_from_msg(msg, self.rho, self.g)
             r = va.check_depth(d, self.limits)
-        return (None, r) if r is not None else (msg, None)
+        return (None, r) if r is not None else (rio.msg_to_measurements("sensors/depth", msg, self.rho, self.g), None)
 
     def _sensors_dvl(self, msg):
         t = msg.twist.twist

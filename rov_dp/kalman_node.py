@@ -65,9 +65,10 @@ class KalmanNode(nc.RovNode):
         self.t_kf, self.tau_key, self.latest_tau = None, None, np.zeros(6)
 
     def on_instrument(self, topic, msg):
-        if self.guard.check(topic, msg) is None:
+        meas = self.guard.check(topic, msg)   # the message's measurements, decoded by the guard's check
+        if meas is None:
             return   # rejected: never buffered, so never fused
-        self.buf[(topic, rio.stamp_to_ns(msg.header.stamp))] = msg
+        self.buf[(rio.instrument_topic(topic), rio.stamp_to_ns(msg.header.stamp))] = meas
         self.process()
 
     def on_sync(self, msg):
@@ -95,9 +96,7 @@ class KalmanNode(nc.RovNode):
                 np.zeros(6) if self.tau_key is None else self.taus[self.tau_key])
             meas = []
             for e in entries:
-                m = self.buf.pop(e, None)
-                if m is not None:
-                    meas += rio.msg_to_measurements(e[0], m, self.rho, self.grav)
+                meas += self.buf.pop(e, ())
             self.fuse(t_ns, meas, tau)
             if control:
                 x = self.kf.x[0]

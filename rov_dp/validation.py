@@ -97,7 +97,20 @@ def _array(values):
         return None
 
 
+def _floats(values):
+    """values as a list of floats if it is a short flat sequence of numbers (message fields), else None."""
+    if type(values) in (list, tuple) or (isinstance(values, np.ndarray) and values.ndim == 1 and values.size <= 64):
+        try:
+            return [float(v) for v in values]
+        except (TypeError, ValueError):
+            return None
+    return None
+
+
 def check_finite(values, name: str = "value"):
+    if isinstance(values, np.ndarray) and values.dtype == np.float64:
+        if np.isfinite(values).all():   # the common case, without building the reason
+            return None
     a = _array(values)
     if a is None:
         return f"non_finite: {name} is not numeric"
@@ -175,6 +188,11 @@ def check_monotonic(stamp_ns: int, last_ns):
 
 def check_bound(values, bound, name: str = "value"):
     """|values_i| <= bound_i (bound scalar or per component); NaN is reported as non_finite."""
+    f = _floats(values)   # fast path for a few message fields: plain floats, no numpy round trip
+    if f is not None:
+        bs = [float(bound)] * len(f) if np.ndim(bound) == 0 else bound
+        if len(bs) == len(f) and all(-b <= v <= b for v, b in zip(f, bs)):   # False for NaN
+            return None
     a = _array(values)
     r = check_finite(a if a is not None else values, name)
     if r is not None:
@@ -189,6 +207,8 @@ def check_bound(values, bound, name: str = "value"):
 
 def check_range(value, lo: float, hi: float, name: str = "value", lo_open: bool = False):
     """lo <= value <= hi (lo < value if lo_open), scalar or each component."""
+    if type(value) is float and ((lo < value) if lo_open else (lo <= value)) and value <= hi:
+        return None   # the common case of a scalar field
     a = _array(value)
     r = check_finite(a if a is not None else value, name)
     if r is not None:

@@ -31,11 +31,16 @@ def config_path(name: str) -> Path:
     return config_dir() / name
 
 
+# libyaml's loader when PyYAML has it (the wheels do): ~10x faster, and a node loads five or more config files at
+# start-up; the pure-Python SafeLoader parses the same subset otherwise.
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 def load_yaml(path: str | Path) -> dict:
     path = Path(path)
     try:
         with open(path, encoding="utf-8") as f:
-            data = yaml.safe_load(f)
+            data = yaml.load(f, Loader=_LOADER)
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such file") from None
     except yaml.YAMLError as e:
