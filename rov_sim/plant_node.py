@@ -91,6 +91,7 @@ class PlantNode(nc.RovNode):
         else:
             self.wall0 = time.monotonic()
             self.create_timer(self.g.dt, self.realtime_tick, clock=self.steady)
+        self.run_start = (time.monotonic(), time.process_time())
         self.get_logger().info("graph connected: running")
 
     def node_ready(self, name):
@@ -145,7 +146,10 @@ class PlantNode(nc.RovNode):
             self.plant_step(self.k, j, V)
         self.k += 1
         if self.g.K and self.k >= self.g.K:
-            self.get_logger().info(f"done: {self.k} steps, t = {self.t_of(self.k):.3f} s")
+            wall, cpu = (b - a for a, b in zip(self.run_start, (time.monotonic(), time.process_time())))
+            self.get_logger().info(f"done: {self.k} steps, t = {self.t_of(self.k):.3f} s in {wall:.3f} s wall "
+                                   f"({self.t_of(self.k) / max(wall, 1e-9):.1f}x real time), {cpu:.3f} s CPU of "
+                                   "this process")
             self.finish(0)
         else:
             self.publish_state(self.k, 0)
