@@ -340,15 +340,22 @@ def run(make_node: Callable[[], RovNode | list], args=None, drain_s: float = 0.2
         last, idle_since = -1, time.monotonic()
         import os
         parent = os.getppid() if os.environ.get("ROV_DP_EXIT_WITH_PARENT") else None
-        while not stop and rclpy.ok() and all(n.exit_code is None for n in nodes):
+        next_check = 0.0
+        while not stop and all(n.exit_code is None for n in nodes):
             ex.spin_once(timeout_sec=0.1)
+            now = time.monotonic()
+            if now < next_check:
+                continue   # the housekeeping below costs more than a callback: at most every 50 ms
+            next_check = now + 0.05
+            if not rclpy.ok():
+                break
             if parent is not None and os.getppid() != parent:   # the launcher died (even by SIGKILL)
                 nodes[0].get_logger().warn("the launching process is gone: stopping")
                 break
             act = sum(n.activity for n in nodes)
             if act != last:
-                last, idle_since = act, time.monotonic()
-            elif time.monotonic() - idle_since > RESCUE_S:
+                last, idle_since = act, now
+            elif now - idle_since > RESCUE_S:
                 _rescue(nodes)
                 idle_since = time.monotonic()
         code = next((n.exit_code for n in nodes if n.exit_code is not None), 0)
