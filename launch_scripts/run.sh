@@ -28,6 +28,8 @@ HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd -P)"
 ROOT="$(cd "$HERE/.." && pwd -P)"
 ALL_NODES="recorder,sensors,kalman,controller,allocator,scenario,plant"
 
+t0=$(date +%s.%N)      # launch: start-up is measured from here (bench_graph.py)
+t0_ns=$(date +%s%N)
 orig_args=("$@")
 controller=l1 mode=lockstep duration="" seed=-1 out="" nodes="$ALL_NODES" scenario=scenario_paper.yaml
 method=pinv storage=mcap timeout="" extra_params=() keep_going=0 compose=""
@@ -79,22 +81,23 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_LOG_DIR="$out/logs/ros" ROV_DP_PARAMS_DIR="$out/params" PYTHONUNBUFFERED=1 RCUTILS_COLORIZED_OUTPUT=0
 export ROV_DP_EXIT_WITH_PARENT=1   # nodes stop by themselves if this script is killed outright (no orphans)
 unset RMW_IMPLEMENTATION
-# A domain nobody on this machine uses: random in 1..101, discovery ports free, claimed for this script (rov_dp.domains).
-ROS_DOMAIN_ID="$("$PY" -m rov_dp.domains $$)" || die "no free ROS_DOMAIN_ID"
-export ROS_DOMAIN_ID
-
-# --- per-node arguments -------------------------------------------------------------------------------------------
-read -r Ts eff_seed < <("$PY" -c "
+# One light Python call (no numba/scipy: it is on the start-up path): a domain nobody on this machine uses (random
+# in 1..101, discovery ports free, claimed for this script: rov_dp.domains), the control period and the seed.
+# The nodes validate the scenario fully and refuse a bad one with the reason (see logs/).
+read -r ROS_DOMAIN_ID Ts eff_seed < <("$PY" -c "
 import sys
+from rov_dp.domains import claim
 from rov_dp.params import load_ros_params
-from rov_sim.scenario import load_scenario
+from rov_sim.config import config_path, load_yaml
 try:
     p = load_ros_params('controller.yaml', node='controller')
-    sc = load_scenario(sys.argv[1])
-except ValueError as e:
+    seed = load_yaml(config_path(sys.argv[1])).get('seed', 0)
+    d = claim(int(sys.argv[2]))
+except (ValueError, RuntimeError) as e:
     sys.exit(f'run.sh: {e}')
-print(p['pid.control_period'] if '$controller' == 'pid' else p['control_period'], sc.seed if $seed < 0 else $seed)
-" "$scenario") && [[ -n "${Ts:-}" ]] || die "cannot read config/controller.yaml or the scenario '$scenario'"
+print(d, p['pid.control_period'] if '$controller' == 'pid' else p['control_period'], seed if $seed < 0 else $seed)
+" "$scenario" $$) && [[ -n "${eff_seed:-}" ]] || die "no free ROS_DOMAIN_ID, or cannot read config/controller.yaml or the scenario '$scenario'"
+export ROS_DOMAIN_ID
 CFG="$ROOT/config"
 common=(-p "mode:=$mode")
 plant_wait=()
@@ -176,8 +179,6 @@ start_container() {
   ros2 run rov_dp container "${cargs[@]}" > "$out/logs/container.log" 2>&1 &
   PID[container]=$!
 }
-t0=$(date +%s.%N)
-t0_ns=$(date +%s%N)
 [[ ",$nodes," == *",recorder,"* ]] && start recorder
 for n in sensors kalman controller allocator scenario; do [[ ",$nodes," == *",$n,"* ]] && start "$n"; done
 [[ ",$nodes," == *",plant,"* ]] && start plant
