@@ -73,6 +73,7 @@ class PlantNode(nc.RovNode):
         self.cmd_sub = self.sub("thrusters/command", m, self.on_command)
         self.k, self.V, self.cmd_ns, self.stale = 0, np.zeros(8), None, True
         self.steps, self.thr = 0, np.zeros(8)
+        self.sent, self.latency = {}, []   # wall time a control step's state went out; state -> command [ns]
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.wait_timer = self.create_timer(0.05, self.try_start, clock=self.steady)
         self.get_logger().info(f"{m}: Ts {self.g.Ts} s, dt {self.g.dt} s, {self.g.K or 'unbounded'} steps, "
@@ -113,7 +114,9 @@ class PlantNode(nc.RovNode):
     def publish_state(self, k, j):
         t = self.t_of(k, j)
         x = self.plant.x[0]
-        self.pubs["odometry/truth"].publish(rio.odometry_msg(t, x[:6], x[6:], plain=True))   # first: the step's critical path
+        if j == 0:
+            self.sent[rio.to_ns(t)] = time.monotonic_ns()   # the loop latency is measured from here
+        self.pubs["odometry/truth"].publish(rio.odometry_msg(t, x[:6], x[6:], plain=True))   # first: critical path
         self.pubs["/clock"].publish(rio.clock_msg(t, plain=True))
         if j == 0:
             vc = self.faults.current(t, self.current.velocity(t))
@@ -136,6 +139,11 @@ class PlantNode(nc.RovNode):
         if V is None:
             return   # rejected: lockstep waits for a good command; real time keeps the last (then times out)
         ns = rio.stamp_to_ns(msg.header.stamp)
+        sent = self.sent.pop(ns, None)
+        if sent is not None:   # the first command answering the state of step ns
+            self.latency.append(time.monotonic_ns() - sent)
+            if len(self.sent) > 100:   # states no command answered (real time): forget them
+                self.sent = {k: v for k, v in self.sent.items() if k > ns}
         if self.p["mode"] == "realtime":
             self.V, self.cmd_ns = V, ns
             return
@@ -146,16 +154,26 @@ class PlantNode(nc.RovNode):
             self.plant_step(self.k, j, V)
         self.k += 1
         if self.g.K and self.k >= self.g.K:
-            wall, cpu = (b - a for a, b in zip(self.run_start, (time.monotonic(), time.process_time())))
-            self.get_logger().info(f"done: {self.k} steps, t = {self.t_of(self.k):.3f} s in {wall:.3f} s wall "
-                                   f"({self.t_of(self.k) / max(wall, 1e-9):.1f}x real time), {cpu:.3f} s CPU of "
-                                   "this process")
+            self.report(self.t_of(self.k))
             self.finish(0)
         else:
             self.publish_state(self.k, 0)
 
+    def report(self, t_end: float):
+        """The run's figures: speed, this process's CPU, and the loop latency (wall time from publishing the
+        state of a control step to receiving the thruster command stamped with it: the whole graph's reaction)."""
+        wall, cpu = (b - a for a, b in zip(self.run_start, (time.monotonic(), time.process_time())))
+        lat = np.array(self.latency, dtype=float) / 1e6
+        stats = (f"loop latency state -> command over {lat.size} steps: median {np.median(lat):.2f} ms, "
+                 f"p99 {np.percentile(lat, 99):.2f} ms, max {lat.max():.2f} ms") if lat.size else "no command received"
+        self.get_logger().info(f"done: {self.k if self.p['mode'] == 'lockstep' else self.steps // self.g.n_sub} "
+                               f"steps, t = {t_end:.3f} s in {wall:.3f} s wall ({t_end / max(wall, 1e-9):.1f}x "
+                               f"real time), {cpu:.3f} s CPU of this process; {stats}")
+
     # --- real time ----------------------------------------------------------------------------------------------
     def realtime_tick(self):
+        if self.exit_code is not None:
+            return   # done: the executor loop is draining
         due = min(int((time.monotonic() - self.wall0) / self.g.dt) + 1 - self.steps, 10)  # catch up, bounded
         for _ in range(max(due, 0)):
             k, j = divmod(self.steps, self.g.n_sub)
@@ -174,7 +192,7 @@ class PlantNode(nc.RovNode):
             self.plant_step(k, j, np.zeros(8) if stale else self.V)
             self.steps += 1
             if self.g.K and self.steps >= self.g.K * self.g.n_sub:
-                self.get_logger().info(f"done: t = {self.steps * self.g.dt:.3f} s")
+                self.report(self.steps * self.g.dt)
                 self.finish(0)
                 return
 
