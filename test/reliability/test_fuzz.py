@@ -110,22 +110,24 @@ SPECIFIC["wrench/achieved"] = SPECIFIC["wrench/command"]
 SPECIFIC["odometry/filtered"] = SPECIFIC["odometry/truth"]
 
 
-def malformed(topic, rng, stamps=True):
-    """(message, the reason code it must be rejected with)."""
-    if topic == "/clock":   # going back in time (the node accepted T0 first)
-        return rio.clock_msg(NS0 - rng.randrange(1, 10**10)), "out_of_order"
+def malformed(topic, rng, stamps=True, ns=NS0, stale=(5.01, 90.0), ahead=(0.51, 1e4)):
+    """(message, the reason code it must be rejected with). The message is a valid one stamped ns with one
+    defect; a stale stamp lies stale[0]..stale[1] s before ns, a future one ahead[0]..ahead[1] s after it (the
+    node's clock must be at ns for those reasons to hold); a /clock goes back 1 ns..10 s from ns (not below 0)."""
+    if topic == "/clock":   # going back in time (the node accepted ns first)
+        return rio.clock_msg(ns - rng.randrange(1, min(10**10, ns))), "out_of_order"
     if topic == "sensors/sync":
         k = rng.randrange(3)
-        m = valid(topic)
+        m = valid(topic, ns)
         if k == 0:
             m.status.append(DiagnosticStatus(name="extra"))
             return m, "wrong_length"
         if k == 1:
             m.status[0].message = rng.choice(["", "Control", "sub"])
         else:
-            m.status[0].values = [KeyValue(key=rng.choice(["sensors/gps", "odom"]), value=str(NS0))]
+            m.status[0].values = [KeyValue(key=rng.choice(["sensors/gps", "odom"]), value=str(ns))]
         return m, "out_of_range"
-    m = valid(topic)
+    m = valid(topic, ns)
     kinds = ["nan", "inf", "frame", "empty_frame", "specific"] + (["stale", "future"] if stamps else [])
     if topic == "thrusters/command":
         kinds += ["names", "dup", "no_names", "length"]
@@ -141,10 +143,10 @@ def malformed(topic, rng, stamps=True):
         m.header.frame_id = ""
         return m, "empty_frame_id"
     if k == "stale":
-        m.header.stamp = rio.stamp(NS0 - rio.to_ns(rng.uniform(5.01, 90.0)))
+        m.header.stamp = rio.stamp(ns - rio.to_ns(rng.uniform(*stale)))
         return m, "stale_stamp"
     if k == "future":
-        m.header.stamp = rio.stamp(NS0 + rio.to_ns(rng.uniform(0.51, 1e4)))
+        m.header.stamp = rio.stamp(ns + rio.to_ns(rng.uniform(*ahead)))
         return m, "future_stamp"
     if k == "names":
         m.name[rng.randrange(8)] = rng.choice(["thruster_9", "thruster_0", "Thruster_1", ""])
