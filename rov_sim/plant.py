@@ -27,7 +27,7 @@ from numba import njit, prange
 
 from .params import VehicleParams, load_vehicle
 from .thrusters import ThrusterModel
-from .vehicle import _FM, GimbalLockError, Vehicle, _rk4, _t12
+from .vehicle import _FM, GimbalLockError, Vehicle, _rk4
 
 PARALLEL_MIN_BATCH = 16  # below this the thread start-up costs more than it saves (measured)
 PARALLEL_CHUNK = 1      # vehicles per work item of the parallel kernel (see _plant_batch_parallel)
@@ -35,80 +35,82 @@ PROBE_MIN, PROBE_MAX, PROBE_BURST = 32, 256, 2   # tries of the slower kernel (s
 
 
 @njit(cache=True, fastmath=_FM)
-def _plant_member(x, z, V, vc, ext, eff, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, xo, zo, fo, tauo):
-    """nsteps plant steps of one vehicle with everything held (module docstring); fo / tauo are the means over
-    the steps. False at the pitch singularity: the vehicle is then frozen at its state before the failing step.
+def _plant_member(n, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO, TAU, W):
+    """nsteps plant steps of vehicle n with everything held (module docstring); FO / TAU are the means over the
+    steps; W[n] is its scratch row. False at the pitch singularity: the vehicle is then frozen at its state
+    before the failing step. Whole arrays and an index, not per-vehicle views: each view costs reference
+    counting, ~1 us per vehicle and call in all (measured).
 
     The thrusters are linear and their input is held, so their state and mean forces over the steps follow in
     closed form from z[0] (ThrusterDynamics.held_input_tables: A, beta, e, d and prefix sums ecum, dcum):
     tau_s = ext + (Tc z[0]) e_s + (Tc u) d_s costs 6 (m + 1) multiply-adds per step."""
-    nt, m = z.shape
-    w = np.empty(nt + 6 * (m + 2))              # one scratch block: u, Tc z[0] (6, m), Tc u, tau
-    u = w[:nt]
-    P = w[nt:nt + 6 * m].reshape((6, m))
-    q = w[nt + 6 * m:nt + 6 * m + 6]
-    tau = w[nt + 6 * m + 6:]
+    nt, m = Z.shape[1], Z.shape[2]
+    iP, iq, it = nt, nt + 6 * m, nt + 6 * m + 6    # W[n] = [u (nt), Tc z[0] (6 x m), Tc u (6), tau (6)]
     for i in range(nt):         # static map of the held (saturated) commands: once, not once per step
-        v = min(1.0, max(-1.0, V[i]))
+        v = min(1.0, max(-1.0, V[n, i]))
         v2 = v * v
-        u[i] = eff[i] * v * (c[4] + v2 * (c[3] + v2 * (c[2] + v2 * (c[1] + v2 * c[0]))))
+        W[n, i] = EFF[n, i] * v * (c[4] + v2 * (c[3] + v2 * (c[2] + v2 * (c[1] + v2 * c[0]))))
     for j in range(6):
         qj = 0.0
         for i in range(nt):
-            qj += Tc[j, i] * u[i]
-        q[j] = qj
+            qj += Tc[j, i] * W[n, i]
+        W[n, iq + j] = qj
         for a in range(m):
             pa = 0.0
             for i in range(nt):
-                pa += Tc[j, i] * z[i, a]
-            P[j, a] = pa
-    tauo[:] = 0.0
-    xt = _t12(x)
-    vct = (vc[0], vc[1], vc[2])
+                pa += Tc[j, i] * Z[n, i, a]
+            W[n, iP + j * m + a] = pa
+        TAU[n, j] = 0.0
+    xt = (X[n, 0], X[n, 1], X[n, 2], X[n, 3], X[n, 4], X[n, 5], X[n, 6], X[n, 7], X[n, 8], X[n, 9], X[n, 10],
+          X[n, 11])
+    vct = (VC[n, 0], VC[n, 1], VC[n, 2])
     ok = True
     s = 0
     while s < nsteps:
         for j in range(6):
-            tj = ext[j] + q[j] * d[s]
+            tj = EXT[n, j] + W[n, iq + j] * d[s]
             for a in range(m):
-                tj += P[j, a] * e[s, a]
-            tau[j] = tj
-            tauo[j] += tj
-        ok, xt = _rk4(xt, (tau[0], tau[1], tau[2], tau[3], tau[4], tau[5]), vct, dt, C)
+                tj += W[n, iP + j * m + a] * e[s, a]
+            W[n, it + j] = tj
+            TAU[n, j] += tj
+        ok, xt = _rk4(xt, (W[n, it], W[n, it + 1], W[n, it + 2], W[n, it + 3], W[n, it + 4], W[n, it + 5]), vct,
+                      dt, C)
         if not ok:              # frozen where it failed: x and z of the start of step s
             break
         s += 1
     last = min(s, nsteps - 1)   # the steps whose forces count in the means: 0 .. last
     for i in range(nt):
-        ui = u[i]
+        ui = W[n, i]
         fi = dcum[last] * ui
         for a in range(m):
-            fi += ecum[last, a] * z[i, a]
+            fi += ecum[last, a] * Z[n, i, a]
             acc = beta[s, a] * ui
             for b in range(m):
-                acc += A[s, a, b] * z[i, b]
-            zo[i, a] = acc
-        fo[i] = fi / nsteps     # mean over the steps requested (a frozen vehicle counts its steps until the failure)
+                acc += A[s, a, b] * Z[n, i, b]
+            ZO[n, i, a] = acc
+        FO[n, i] = fi / nsteps  # mean over the steps requested (a frozen vehicle counts its steps until the failure)
     for i in range(12):
-        xo[i] = xt[i]
+        XO[n, i] = xt[i]
     for j in range(6):
-        tauo[j] /= nsteps
+        TAU[n, j] /= nsteps
     return ok
 
 
 @njit(cache=True, fastmath=_FM)
 def _plant_batch_serial(X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO, TAU, OK):
+    W = np.empty((X.shape[0], Z.shape[1] + 6 * Z.shape[2] + 12))
     for n in range(X.shape[0]):
-        OK[n] = _plant_member(X[n], Z[n], V[n], VC[n], EXT[n], EFF[n], dt, nsteps, c, A, beta, e, d, ecum, dcum,
-                              Tc, C, XO[n], ZO[n], FO[n], TAU[n])
+        OK[n] = _plant_member(n, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO,
+                              TAU, W)
 
 
 @njit(cache=True, fastmath=_FM, parallel=True)
 def _plant_batch_parallel(X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO, TAU,
                           OK):
+    W = np.empty((X.shape[0], Z.shape[1] + 6 * Z.shape[2] + 12))
     for n in prange(X.shape[0]):
-        OK[n] = _plant_member(X[n], Z[n], V[n], VC[n], EXT[n], EFF[n], dt, nsteps, c, A, beta, e, d, ecum, dcum,
-                              Tc, C, XO[n], ZO[n], FO[n], TAU[n])
+        OK[n] = _plant_member(n, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO,
+                              TAU, W)
 
 
 class _KernelChooser:

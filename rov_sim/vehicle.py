@@ -40,7 +40,8 @@ _C = (-1.13585365213876817300e-11, 2.08757008419747316778e-9, -2.755731417929673
 _TWO_OVER_PI = 0.636619772367581343076
 _PIO2_1, _PIO2_2, _PIO2_3 = 1.57079632673412561417e+00, 6.07710050630396597660e-11, 2.02226624871116645580e-21
 # offsets of the model constants in the packed vector Vehicle.consts
-_MI, _MRB, _MA, _DL, _DQ, _W, _B, _RG, _RB, _NCONST = 0, 36, 72, 108, 114, 120, 121, 122, 125, 128
+# _DIAG: 1.0 when the three 6x6 matrices are diagonal (the BlueROV2 Heavy: r_g at the origin, diagonal M_A)
+_MI, _MRB, _MA, _DL, _DQ, _W, _B, _RG, _RB, _DIAG, _NCONST = 0, 36, 72, 108, 114, 120, 121, 122, 125, 128, 129
 
 
 @njit(cache=True, fastmath=_FM, inline="always")
@@ -61,7 +62,10 @@ def _sincos(a):
 
 @njit(cache=True, fastmath=_FM, inline="always")
 def _mv6(C, o, a0, a1, a2, a3, a4, a5):
-    """M a for the row-major 6x6 matrix M = C[o:o+36]."""
+    """M a for the row-major 6x6 matrix M = C[o:o+36] (6 products instead of 36 when the model's matrices are
+    diagonal: the same result, the skipped terms are exact zeros)."""
+    if C[_DIAG] != 0.0:
+        return (C[o] * a0, C[o + 7] * a1, C[o + 14] * a2, C[o + 21] * a3, C[o + 28] * a4, C[o + 35] * a5)
     return (C[o] * a0 + C[o + 1] * a1 + C[o + 2] * a2 + C[o + 3] * a3 + C[o + 4] * a4 + C[o + 5] * a5,
             C[o + 6] * a0 + C[o + 7] * a1 + C[o + 8] * a2 + C[o + 9] * a3 + C[o + 10] * a4 + C[o + 11] * a5,
             C[o + 12] * a0 + C[o + 13] * a1 + C[o + 14] * a2 + C[o + 15] * a3 + C[o + 16] * a4 + C[o + 17] * a5,
@@ -221,8 +225,9 @@ class Vehicle:
         self.B = float(params.buoyancy)
         self.r_g = np.ascontiguousarray(params.r_g, dtype=float)
         self.r_b = np.ascontiguousarray(params.r_b, dtype=float)
+        diagonal = all(np.count_nonzero(M - np.diag(np.diag(M))) == 0 for M in (self.Minv, self.M_RB, self.M_A))
         self.consts = np.concatenate([self.Minv.ravel(), self.M_RB.ravel(), self.M_A.ravel(), self.D_l, self.D_q,
-                                      [self.W, self.B], self.r_g, self.r_b])
+                                      [self.W, self.B], self.r_g, self.r_b, [1.0 if diagonal else 0.0]])
         assert self.consts.shape == (_NCONST,)
 
     @property

@@ -22,8 +22,15 @@ def test_coriolis_matrices_are_skew_in_effect(params):
                                    atol=1e-12)
 
 
-def test_fused_kernel_equals_fossen_building_blocks(params, vehicle):
-    """vehicle._f is a fused rewrite of gnc's functions; both must give the same x_dot."""
+@pytest.mark.parametrize("r_g", [None, (0.01, -0.02, 0.03)], ids=["diagonal", "full_M_RB"])
+def test_fused_kernel_equals_fossen_building_blocks(params, r_g):
+    """vehicle._f is a fused rewrite of gnc's functions; both must give the same x_dot, for the shipped model
+    (diagonal matrices: the kernel's 6-product path) and with the centre of gravity off the origin (M_RB and
+    its inverse full: the 36-product path)."""
+    if r_g is not None:
+        params = dataclasses.replace(params, r_g=np.array(r_g))
+    vehicle = Vehicle(params)
+    assert vehicle.consts[-1] == (1.0 if r_g is None else 0.0)
     W, B = params.weight, params.buoyancy
     for _ in range(50):
         x = rng.normal(scale=0.5, size=12)
