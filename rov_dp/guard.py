@@ -67,6 +67,7 @@ class Guard:
         self.counter = va.RejectCounter(log_period=period)
         self._wrench_bound = None if vehicle is None else vehicle_wrench_bound(vehicle)
         self.last_clock = None
+        self._max_now = 0
         self._published = None
         self.pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
         self.timer = node.create_timer(period, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -104,8 +105,13 @@ class Guard:
             self.node.get_logger().warn(line)
 
     def _now(self):
+        """The node's sim time for the stamp checks, never going back: rclpy's TimeSource takes every /clock
+        message, a malformed one going back in time too, and a clock set back would make the guard reject the
+        graph's own current messages as 'future' (a lockstep run then stalls for good)."""
         ns = self.node.get_clock().now().nanoseconds
-        return ns if ns > 0 else None
+        if ns > self._max_now:
+            self._max_now = ns
+        return self._max_now if self._max_now > 0 else None
 
     # --- diagnostics ---------------------------------------------------------------------------------------------
     def snapshot(self):
