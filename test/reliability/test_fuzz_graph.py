@@ -30,7 +30,6 @@ from pathlib import Path
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "system"))
 from test_graph import DESIGN_TOPICS, ROOT, decode, read_bag, stamps  # noqa: E402
@@ -39,7 +38,7 @@ from rov_dp import ros_io as rio  # noqa: E402
 from rov_dp.node_common import TOPICS, msg_class  # noqa: E402
 from test_fuzz import FUZZ_N, SUBS, _diag_counts, malformed  # noqa: E402
 
-DUR, SEED = 60.0, 9
+DUR, SEED = 90.0, 9               # the fuzz spans ~150-300 steps; the run goes on well past it
 K = int(round(DUR / 0.1))
 BATCH = 20                       # messages per topic per control step
 FUZZ_ROUNDS = FUZZ_N // BATCH    # control steps the fuzz spans
@@ -83,7 +82,7 @@ def test_fuzz_every_subscription_of_a_live_lockstep_graph(graph):
     procs = _start_graph(graph, graph.tmp / "bag")
     rng = random.Random(7)
     sent = {t: collections.Counter() for _, t in targets}      # reason -> count
-    raw = {t: collections.Counter() for _, t in targets}       # serialized bytes -> count (to find them in the bag)
+    fuzz = {t: [] for _, t in targets}                         # what was sent (to find it in the bag)
     for t, pub in pubs.items():   # the subscribing node and the recorder (and, for /clock, every node)
         probe.wait_matched(pub, n=2, timeout=180)
 
@@ -107,7 +106,7 @@ def test_fuzz_every_subscription_of_a_live_lockstep_graph(graph):
                 m, code = malformed(t, rng, ns=ns, stale=(5.5, s), ahead=(DUR + 1.0 - s, DUR + 1e4 - s))
                 pubs[t].publish(m)
                 sent[t][code] += 1
-                raw[t][serialize_message(m)] += 1
+                fuzz[t].append(m)
     k_done = clock_ns() // 100_000_000
     t_fuzz = time.monotonic() - t_start
 
@@ -141,13 +140,11 @@ def test_fuzz_every_subscription_of_a_live_lockstep_graph(graph):
     clean = {}
     for topic, msgs in bag.items():
         t = topic.removeprefix("/rov/")
-        if t not in raw:
+        if t not in fuzz:
             clean[topic] = msgs
             continue
         canon = _canonical(TOPICS[t][0])
-        left = collections.Counter()
-        for b, n in raw[t].items():
-            left[canon(b)] += n
+        left = collections.Counter(_image(m) for m in fuzz[t])
         keep = []
         for rt, b in msgs:
             c = canon(b)
@@ -179,18 +176,20 @@ def test_fuzz_every_subscription_of_a_live_lockstep_graph(graph):
     assert err < 0.05
 
 
+def _image(v):
+    """A hashable image of a message's field values; floats by float.hex (exact, NaN equal to NaN). Raw bytes
+    will not do: equal messages differ in their alignment padding (whatever was in the publisher's memory)."""
+    if hasattr(v, "get_fields_and_field_types"):
+        return tuple(_image(getattr(v, f)) for f in v.get_fields_and_field_types())
+    if isinstance(v, float):
+        return v.hex()
+    if isinstance(v, (str, bytes, int)):
+        return v
+    return tuple(_image(x) for x in v)   # sequences, arrays
+
+
 def _canonical(type_name):
-    """CDR bytes -> a hashable image of the message's field values (raw bytes of equal messages differ: the
-    publishers' alignment padding is whatever was in memory); floats by float.hex (exact, NaN equal to NaN)."""
+    """CDR bytes of a message of type_name -> its _image."""
     from rclpy.serialization import deserialize_message
     cls = msg_class(type_name)
-
-    def key(v):
-        if hasattr(v, "get_fields_and_field_types"):
-            return tuple(key(getattr(v, f)) for f in v.get_fields_and_field_types())
-        if isinstance(v, float):
-            return v.hex()
-        if isinstance(v, (str, bytes, int)):
-            return v
-        return tuple(key(x) for x in v)   # sequences, arrays
-    return lambda b: key(deserialize_message(b, cls))
+    return lambda b: _image(deserialize_message(b, cls))
