@@ -108,7 +108,10 @@ def _l1_step(X, R, att, att_a, att_b, att_pt, xhat, sig, ua, kg, tsg, PB, mKT, P
     N = X.shape[0]
     xa = np.empty(12)
     xh = np.empty(12)
+    xp = np.empty(12)
     v = np.empty(6)
+    y_ = np.empty(6)
+    uq = np.empty(6)
     for n in range(N):
         rn = n if R.shape[0] > 1 else 0
         kn = n if kg.shape[0] > 1 else 0
@@ -128,9 +131,15 @@ def _l1_step(X, R, att, att_a, att_b, att_pt, xhat, sig, ua, kg, tsg, PB, mKT, P
                 xh[i] = xa[i] + e
             xt_out[n, i] = e
         for j in range(6):
-            y = 0.0
-            for i in range(12):
-                y += xt_out[n, i] * PB[i, j]
+            y_[j] = 0.0
+            uq[j] = 0.0
+        for i in range(12):     # y = x~ PB and u_lqr = x_a (-K^T): rows of the (12, 6) matrices, contiguous
+            e, a = xt_out[n, i], xa[i]
+            for j in range(6):
+                y_[j] += e * PB[i, j]
+                uq[j] += a * mKT[i, j]
+        for j in range(6):
+            y = y_[j]
             s = sig[n, j]
             s = s + tsg[gn, j] * _proj1(s, y, tmax[j], eps[j])
             s = min(max(s, -tmax[j]), tmax[j])
@@ -144,19 +153,22 @@ def _l1_step(X, R, att, att_a, att_b, att_pt, xhat, sig, ua, kg, tsg, PB, mKT, P
             else:
                 u = alpha * ua[n, j] + (1.0 - alpha) * (rf - s)
             ua_new[n, j] = u
-            acc = 0.0
-            for i in range(12):
-                acc += xa[i] * mKT[i, j]
+            acc = uq[j]
             ulqr[n, j] = acc
             tau[n, j] = acc + u
             v[j] = u + s
+        for i in range(12):     # x^+ = x^ Phi^T + v G^T, accumulated row by row (inner loops contiguous)
+            xp[i] = 0.0
+        for k in range(12):
+            c = xh[k]
+            for i in range(12):
+                xp[i] += c * PhiT[k, i]
+        for j in range(6):
+            c = v[j]
+            for i in range(12):
+                xp[i] += c * GT[j, i]
         for i in range(12):
-            acc = 0.0
-            for k in range(12):
-                acc += xh[k] * PhiT[k, i]
-            for j in range(6):
-                acc += v[j] * GT[j, i]
-            xhat_new[n, i] = acc
+            xhat_new[n, i] = xp[i]
 
 
 def lyapunov_P(A_m, Q_m) -> np.ndarray:
