@@ -14,11 +14,10 @@ exactly the fuzz sent on it (the recorder is a witness: it records what it recei
 topic holds one message per step and the truth and commands equal the offline loop of the same seed (1e-9): the
 fuzz changed nothing.
 
-/clock is not fuzzed here (FUZZ_CLOCK): a clock going back is rejected by the scenario node's guard, but every
-node's rclpy TimeSource takes it too and sets that node's clock back, so the guards then reject the graph's own
-current messages as future_stamp and the lockstep run stalls (seen: the controller refused the step's reference,
-"3.4 s ahead"). test_fuzz.py covers the scenario node's /clock check alone; the fix belongs in rov_dp/guard.py
-(Guard._now must not go back)."""
+/clock is fuzzed too (a clock going back, rejected by the scenario node's guard). Every node's rclpy TimeSource
+takes those messages as well and sets that node's clock back; the guards' stamp checks must not follow it
+(Guard._now never goes back), or they reject the graph's own current messages as future_stamp and the lockstep run
+stalls for good (it did, before that fix: the controller refused the step's reference as "3.4 s ahead")."""
 import collections
 import os
 import random
@@ -43,7 +42,7 @@ K = int(round(DUR / 0.1))
 BATCH = 20                       # messages per topic per control step
 FUZZ_ROUNDS = FUZZ_N // BATCH    # control steps the fuzz spans
 K_START = 60                     # from t = 6 s: stale stamps (> 5.5 s old) are still >= 0
-FUZZ_CLOCK = False               # True once Guard._now is monotonic (module docstring)
+FUZZ_CLOCK = True                # False: leave /clock out (the module docstring says why it matters)
 # diagnostics from 6 nodes on one keyless topic: a deep reader history so no node's update replaces another's
 DIAG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
