@@ -15,7 +15,8 @@ filter, pinv allocation), record=False. Printed side by side:
 
 Targets: 50 generations <= 60 s wall (<= ~1.1 s per generation of 50 episodes), batching >= 20x faster than one
 at a time. The machine is shared (2 cores): each figure is the best of --repeat runs, the load average is printed,
-and so is the process CPU time, which other processes' load inflates less than wall time.
+and so is the process CPU time, which other processes' load inflates less than wall time (the speed-up is printed
+on both).
 
     .venv/bin/python test/benchmarks/bench_tuner.py [--generations 3] [--singles 5] [--repeat 2] [--full]
 """
@@ -113,6 +114,10 @@ def main(argv=None):
         print(f"  {'':<{width}}  -> {total}")
     batched_total = full_wall if full_wall is not None else full_est
     speedup = single_total / batched_total
+    # the same ratio on process CPU time (all threads), which other processes' load inflates less than wall
+    # time; a parallel plant kernel counts both its threads, so this is the conservative figure
+    batched_cpu = full_cpu / fres.evaluations if full_wall is not None else cpu / res.evaluations
+    speedup_cpu = c1 / batched_cpu
     rel = np.max(np.abs(J1 - Jb) / np.maximum(np.abs(Jb), 1e-300))
     print()
     print(f"  J one at a time vs in the batch (same genes, common random numbers): max rel diff {rel:.1e}")
@@ -120,7 +125,8 @@ def main(argv=None):
           f"{'PASS' if batched_total <= TARGET_FULL_S else 'MISS'}"
           f"{' (measured)' if full_wall is not None else ' (extrapolated)'}")
     print(f"  target batching >= {TARGET_SPEEDUP:.0f}x one at a time: {speedup:.1f}x "
-          f"{'PASS' if speedup >= TARGET_SPEEDUP else 'MISS'}")
+          f"{'PASS' if speedup >= TARGET_SPEEDUP else 'MISS'} (wall); {speedup_cpu:.1f}x on CPU time "
+          f"({c1 * 1e3:.0f} vs {batched_cpu * 1e3:.1f} ms CPU per episode)")
     print(f"  load average now {os.getloadavg()[0]:.2f} (shared machine: compare CPU and wall times)")
 
 
