@@ -84,10 +84,12 @@ def _coriolis(C, o, n0, n1, n2, n3, n4, n5):
             n0 * a1 - n1 * a0 + n3 * b1 - n4 * b0)
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, forceinline=True)
 def _f(x, tau, vcn, C):
     """(ok, x_dot) for one vehicle: x a 12-tuple, tau a 6-tuple, NED current vcn a 3-tuple, C = Vehicle.consts.
-    ok is False at gimbal lock (|cos theta| <= GIMBAL_COS_TOL); x_dot is then meaningless."""
+    ok is False at gimbal lock (|cos theta| <= GIMBAL_COS_TOL); x_dot is then meaningless. Inlined by LLVM
+    (forceinline: 5-10 % faster plant, +7 s of compilation on a cold cache; numba-level inline="always" of the
+    four calls in _rk4 compiled for 64 s)."""
     sphi, cphi = _sincos(x[3])
     sth, cth = _sincos(x[4])
     spsi, cpsi = _sincos(x[5])
