@@ -27,9 +27,10 @@ class GimbalLockError(FloatingPointError):
     """theta reached +-pi/2, where the zyx Euler-angle kinematics are singular."""
 
 
-# --- the equation of motion, one vehicle per call, in scalars (no arrays, no libm): the batch loops that call it
-# hold everything in registers and LLVM vectorises them across vehicles (SIMD lanes = vehicles).
-# No 'reassoc' in the fast-math flags: the Cody-Waite reduction in _sincos must be evaluated as written.
+# --- the equation of motion, one vehicle per call, in scalars and tuples (no arrays, no libm calls), so an RK4
+# step stays in registers. (LLVM, as numba drives it, does not vectorise the loops over vehicles that call it:
+# tried, see README "Benchmarks".) No 'reassoc' in the fast-math flags: the Cody-Waite reduction in _sincos must
+# be evaluated as written.
 _FM = {"nsz", "arcp", "contract"}
 # Cephes' minimax polynomials for sin / cos on [-pi/4, pi/4] (sin.c, ~1 ulp) and fdlibm's 33-bit split of pi/2
 # (q * _PIO2_1 and q * _PIO2_2 exact for |q| < 2^20, i.e. |angle| < 1.6e6 rad).
@@ -46,7 +47,8 @@ _MI, _MRB, _MA, _DL, _DQ, _W, _B, _RG, _RB, _DIAG, _NCONST = 0, 36, 72, 108, 114
 
 @njit(cache=True, fastmath=_FM, inline="always")
 def _sincos(a):
-    """(sin a, cos a) in plain arithmetic (a libm call would stop the vectorisation of the batch loop)."""
+    """(sin a, cos a) in plain arithmetic, ~1 ulp: the plant step is 12-15 % faster than with libm's sin and cos
+    (measured; a call spills the derivative's intermediates)."""
     q = np.floor(a * _TWO_OVER_PI + 0.5)
     r = ((a - q * _PIO2_1) - q * _PIO2_2) - q * _PIO2_3        # r in [-pi/4, pi/4]
     z = r * r
@@ -150,7 +152,7 @@ def _axpy12(x, h, k):
 
 @njit(cache=True, fastmath=_FM, inline="always")
 def _sel12(ok, y, x):
-    """y if ok else x, element by element (a select, not a branch: the batch loop stays vectorisable)."""
+    """y if ok else x, element by element."""
     return (y[0] if ok else x[0], y[1] if ok else x[1], y[2] if ok else x[2], y[3] if ok else x[3],
             y[4] if ok else x[4], y[5] if ok else x[5], y[6] if ok else x[6], y[7] if ok else x[7],
             y[8] if ok else x[8], y[9] if ok else x[9], y[10] if ok else x[10], y[11] if ok else x[11])

@@ -48,6 +48,17 @@ def test_fused_kernel_equals_fossen_building_blocks(params, r_g):
         np.testing.assert_allclose(vehicle.dynamics(x, tau, vc_ned), expected, rtol=1e-10, atol=1e-10)
 
 
+def test_polynomial_sincos_matches_libm():
+    """The kernel's own sin/cos (no libm call) agree with numpy's to round-off, near quadrant boundaries and for
+    the large yaw angles a spinning vehicle accumulates."""
+    from rov_sim.vehicle import _sincos
+    a = np.concatenate([rng.uniform(-4.0, 4.0, 500), rng.uniform(-1e4, 1e4, 500),
+                        np.pi / 4 * np.arange(-16, 17) + 1e-12, [0.0, -0.0, np.pi, -np.pi / 2]])
+    sc = np.array([_sincos(v) for v in a])
+    assert np.abs(sc[:, 0] - np.sin(a)).max() <= 4.5e-16
+    assert np.abs(sc[:, 1] - np.cos(a)).max() <= 4.5e-16
+
+
 def test_kinetic_energy_conserved_without_damping_restoring_current(params):
     free = dataclasses.replace(params, linear_damping=np.zeros(6), quadratic_damping=np.zeros(6),
                                volume=params.mass / params.rho, r_b=params.r_g.copy())
