@@ -85,10 +85,14 @@ class Guard:
             value, reason = getattr(self, "_clock" if key == "/clock" else "_" + key.replace("/", "_"))(msg)
         except rio.MessageError as e:      # a decoder found what the cheap checks did not
             value, reason = None, f"{_code(str(e))}: {e}"
-        if reason is None and key != "/clock":
-            reason = va.check_stamp(rio.stamp_to_ns(msg.header.stamp), self._now(), self.limits.max_age,
-                                    self.limits.max_ahead)
-            value = None if reason is not None else value
+        if value is not None and key != "/clock":   # accepted or corrected: the stamp must be current too
+            ns = rio.stamp_to_ns(msg.header.stamp)
+            now = self._now()
+            r = va.check_stamp(ns, now, self.limits.max_age, self.limits.max_ahead)
+            if r is not None:
+                value, reason = None, r
+            elif now is not None and ns > self._max_now:
+                self._max_now = ns   # judged against a clock and accepted: time that has come (see _now)
         if reason is None:
             self.counter.accept(key)
         else:
@@ -105,9 +109,12 @@ class Guard:
             self.node.get_logger().warn(line)
 
     def _now(self):
-        """The node's sim time for the stamp checks, never going back: rclpy's TimeSource takes every /clock
-        message, a malformed one going back in time too, and a clock set back would make the guard reject the
-        graph's own current messages as 'future' (a lockstep run then stalls for good)."""
+        """The time the stamp checks judge against: the latest of the node's sim clock and the stamps it has
+        accepted, never going back. rclpy's TimeSource takes every /clock message, malformed ones from the past
+        too, and reads /clock best effort with a queue of one, so a flood of junk ticks can set a node's clock
+        back or hold it behind the graph; judged against that clock, the graph's own current messages would look
+        'future' and a lockstep run would stall for good. An accepted stamp passed these checks itself, so the
+        reference moves with the data, at most max_ahead per message."""
         ns = self.node.get_clock().now().nanoseconds
         if ns > self._max_now:
             self._max_now = ns

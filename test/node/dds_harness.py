@@ -123,8 +123,12 @@ class Graph:
                         os.killpg(p.popen.pid, signal.SIGINT)
                     except ProcessLookupError:
                         pass
-            for p in group:
-                self.stop(p, timeout=timeout)
+            for p in group:   # wait, without a second SIGINT: a node already shutting down would die of it
+                try:
+                    p.popen.wait(timeout=timeout)
+                except subprocess.TimeoutExpired:
+                    os.killpg(p.popen.pid, signal.SIGKILL)
+                    p.popen.wait(timeout=5)
         return {p.name: p.popen.returncode for p in self.procs}
 
     def close(self):

@@ -29,3 +29,28 @@ def test_clock_set_back_does_not_make_current_messages_future():
         node.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+def test_clock_held_behind_by_a_flood_does_not_stall_the_data():
+    """rclpy reads /clock best effort with a queue of one: junk ticks can hold a node's clock behind. Stamps the
+    guard accepted move its reference with the data (at most max_ahead per message); junk far ahead still fails."""
+    rclpy.init(args=[])
+    try:
+        node = rclpy.create_node("guard_flood", parameter_overrides=[
+            Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+        clock = node.get_clock()
+        clock._set_ros_time_is_active(True)
+        clock.set_ros_time_override(Time(nanoseconds=rio.to_ns(10.0), clock_type=clock.clock_type))
+        g = Guard(node)
+        for k in range(1, 31):   # 3 s of 10 Hz data while the node's clock stays at 10 s
+            assert g.check("reference", rio.pose_msg(10.0 + 0.1 * k, np.zeros(6))) is not None, k
+        assert g.check("reference", rio.pose_msg(13.0 + 0.6, np.zeros(6))) is None   # beyond max_ahead of 13 s
+        msg = rio.thrusters_msg(13.05, np.full(8, 1.5))     # a correction (clipped) is stamp-checked too
+        assert g.check("thrusters/command", msg) is not None
+        stale = rio.thrusters_msg(7.0, np.full(8, 1.5))
+        assert g.check("thrusters/command", stale) is None
+        assert g.counter.counts == {("reference", "future_stamp"): 1, ("thrusters/command", "command_clamped"): 1,
+                                    ("thrusters/command", "stale_stamp"): 1}
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()

@@ -14,13 +14,10 @@ exactly the fuzz sent on it (the recorder is a witness: it records what it recei
 topic holds one message per step and the truth and commands equal the offline loop of the same seed (1e-9): the
 fuzz changed nothing.
 
-/clock (FUZZ_CLOCK): the scenario node's guard rejects a clock going back, but every node's rclpy TimeSource reads
-/clock too and sets that node's clock from it. The guards' stamp clock no longer follows it back (Guard._now,
-47a8837), yet TimeSource reads /clock best effort with depth 1, so a flood of junk ticks also overwrites real
-ticks there: the node's clock falls behind the graph and the guard rejects the step's real input as future_stamp
-("0.600 s ahead": the plant refused a thruster command, the filter a sync), and lockstep stalls for good. With
-/clock in, 2 of 5 runs stalled; with the guard taking every tick from its own reliable /clock subscription (tried
-on a copy), 4 of 4 passed. Until the guard does that, /clock is fuzzed on the scenario node alone (test_fuzz.py)."""
+/clock is fuzzed too: the scenario node's guard rejects a clock going back, and every node's rclpy TimeSource also
+takes those ticks (best effort, depth 1: junk can set a node's clock back or hold it behind the graph). The guards
+judge stamps against the latest of their clock and the stamps they accepted, never going back (Guard._now), so the
+step's real input is never refused as "future" and lockstep goes on (before that fix 2 of 5 runs stalled)."""
 import collections
 import os
 import random
@@ -45,7 +42,7 @@ K = int(round(DUR / 0.1))
 BATCH = 20                       # messages per topic per control step
 FUZZ_ROUNDS = FUZZ_N // BATCH    # control steps the fuzz spans
 K_START = 60                     # from t = 6 s: stale stamps (> 5.5 s old) are still >= 0
-FUZZ_CLOCK = False               # True once the guard's clock cannot lose ticks (module docstring)
+FUZZ_CLOCK = True                # /clock fuzzed like every other subscription (module docstring)
 # diagnostics from 6 nodes on one keyless topic: a deep reader history so no node's update replaces another's
 DIAG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
