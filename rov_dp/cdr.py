@@ -135,35 +135,22 @@ class _Gen:
         self.n += 1
         return f"{stem}{self.n}"
 
-    # decoding: values into locals, then objects bottom-up
+    # decoding: straight into the attributes of objects made with __new__ (no __init__ defaults to overwrite)
     def dec(self, schema, ind="    "):
         cls = self.var("C")
         self.ns[cls] = _class(schema)
         obj = self.var("m")
         L = self.lines
         L.append(f"{ind}{obj} = {cls}.__new__({cls})")
-        run = []   # pending (attribute, kind) of consecutive same-size primitives
-
-        def flush():
-            if not run:
-                return
-            size = _SIZE[run[0][1]]
-            fmt = "<" + "".join(_FMT[k][1] for _, k in run)
-            if size > 1:
-                L.append(f"{ind}o += -o % {size}")
-            names = ", ".join(f"{obj}.{a}" for a, _ in run)
-            L.append(f"{ind}{names}{',' if len(run) == 1 else ''} = unpack_from('{fmt}', raw, o + 4)")
-            L.append(f"{ind}o += {size * len(run)}")
-            run.clear()
-
-        for f, kind in schema:
-            if kind in ("f8", "i4", "u4"):
-                if run and _SIZE[run[0][1]] != _SIZE[kind]:
-                    flush()
-                run.append((f, kind))
-                continue
-            flush()
-            if kind == "u1":
+        for f, kind in _plan(schema):
+            if f is None:   # a run of same-size primitives: one unpack
+                size, fmt = _run_format(kind)
+                if size > 1:
+                    L.append(f"{ind}o += -o % {size}")
+                names = ", ".join(f"{obj}.{a}" for a, _ in kind)
+                L.append(f"{ind}{names}{',' if len(kind) == 1 else ''} = unpack_from('{fmt}', raw, o + 4)")
+                L.append(f"{ind}o += {size * len(kind)}")
+            elif kind == "u1":
                 L.append(f"{ind}{obj}.{f} = raw[o + 4:o + 5]; o += 1")
             elif kind == "str":
                 L.append(f"{ind}o, {obj}.{f} = _str(raw, o)")
@@ -184,49 +171,29 @@ class _Gen:
                     L.append(f"{ind}if o + 4 + 8 * {cnt} > len(raw): raise CdrError(f'{{{cnt}}} doubles past the end')")
                     L.append(f"{ind}{obj}.{f} = np.frombuffer(raw, dtype='<f8', count={cnt}, offset=o + 4).copy()")
                     L.append(f"{ind}o += 8 * {cnt}")
-                elif elem == "str":
-                    lst = self.var("l")
-                    L.append(f"{ind}{lst} = []")
-                    L.append(f"{ind}for _ in range({cnt}):")
-                    L.append(f"{ind}    o, s = _str(raw, o); {lst}.append(s)")
-                    L.append(f"{ind}{obj}.{f} = {lst}")
-                elif _is_schema(elem):
-                    lst = self.var("l")
-                    L.append(f"{ind}{lst} = []")
-                    L.append(f"{ind}for _ in range({cnt}):")
-                    sub = self.dec(elem, ind + "    ")
-                    L.append(f"{ind}    {lst}.append({sub})")
-                    L.append(f"{ind}{obj}.{f} = {lst}")
                 else:
-                    raise TypeError(f"unsupported array {kind}")
-        flush()
+                    lst = self.var("l")
+                    L.append(f"{ind}{lst} = []")
+                    L.append(f"{ind}for _ in range({cnt}):")
+                    if elem == "str":
+                        L.append(f"{ind}    o, s = _str(raw, o); {lst}.append(s)")
+                    else:
+                        sub = self.dec(elem, ind + "    ")
+                        L.append(f"{ind}    {lst}.append({sub})")
+                    L.append(f"{ind}{obj}.{f} = {lst}")
         return obj
 
     # encoding: one pack per run of same-size primitives
     def enc(self, schema, src, ind="    "):
         L = self.lines
-        run = []
-
-        def flush():
-            if not run:
-                return
-            size = _SIZE[run[0][1]]
-            fmt = "<" + "".join(_FMT[k][1] for _, k in run)
-            if size > 1:
-                L.append(f"{ind}buf += ALIGN[(len(buf) - 4) % {size}][{size}]")
-            conv = {"f8": "", "i4": "int", "u4": "int"}
-            vals = ", ".join(f"{conv[k]}({src}.{a})" if conv[k] else f"{src}.{a}" for a, k in run)
-            L.append(f"{ind}buf += pack('{fmt}', {vals})")
-            run.clear()
-
-        for f, kind in schema:
-            if kind in ("f8", "i4", "u4"):
-                if run and _SIZE[run[0][1]] != _SIZE[kind]:
-                    flush()
-                run.append((f, kind))
-                continue
-            flush()
-            if kind == "u1":
+        for f, kind in _plan(schema):
+            if f is None:
+                size, fmt = _run_format(kind)
+                if size > 1:
+                    L.append(f"{ind}buf += ALIGN[(len(buf) - 4) % {size}][{size}]")
+                vals = ", ".join(f"{src}.{a}" if k == "f8" else f"int({src}.{a})" for a, k in kind)
+                L.append(f"{ind}buf += pack('{fmt}', {vals})")
+            elif kind == "u1":
                 L.append(f"{ind}_u1(buf, {src}.{f})")
             elif kind == "str":
                 L.append(f"{ind}_pstr(buf, {src}.{f})")
@@ -249,13 +216,37 @@ class _Gen:
                     L.append(f"{ind}    buf += np.asarray({seq}, dtype='<f8').tobytes()")
                 elif elem == "str":
                     L.append(f"{ind}for s in {seq}: _pstr(buf, s)")
-                elif _is_schema(elem):
+                else:
                     it = self.var("i")
                     L.append(f"{ind}for {it} in {seq}:")
                     self.enc(elem, it, ind + "    ")
-                else:
-                    raise TypeError(f"unsupported array {kind}")
-        flush()
+
+
+def _plan(schema):
+    """The schema's fields in order, consecutive same-size primitives grouped: (None, [(field, kind), ...]) for a
+    run (one struct call), (field, kind) for everything else."""
+    out, run = [], []
+    for f, kind in schema:
+        if kind in ("f8", "i4", "u4"):
+            if run and _SIZE[run[0][1]] != _SIZE[kind]:
+                out.append((None, run))
+                run = []
+            run.append((f, kind))
+            continue
+        if run:
+            out.append((None, run))
+            run = []
+        if not (isinstance(kind, str) or _is_schema(kind) or kind[0] in ("f8", "str") or _is_schema(kind[0])):
+            raise TypeError(f"unsupported field {f}: {kind}")
+        out.append((f, kind))
+    if run:
+        out.append((None, run))
+    return out
+
+
+def _run_format(run):
+    """(alignment, struct format) of a run of same-size primitives."""
+    return _SIZE[run[0][1]], "<" + "".join(_FMT[k][1] for _, k in run)
 
 
 # ALIGN[r][size]: the zero bytes that pad a payload of length % size == r to the next multiple of size
