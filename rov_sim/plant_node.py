@@ -10,6 +10,8 @@ queries) and publishes t_{k+1}. It starts when the nodes named in `wait_for_node
 are matched, and exits 0 after K = duration / Ts steps.
 realtime: a steady-clock timer steps the plant on wall time (catching up missed ticks); each step uses the
 latest command unless it is older (in sim time, by its stamp) than `command_timeout`: then zero thrust, logged.
+When done it logs the run's speed, its CPU time and the loop latency (wall time from publishing the state of a
+control step to receiving the first thruster command stamped with it), median / p99 / max.
 """
 from __future__ import annotations
 
@@ -116,6 +118,8 @@ class PlantNode(nc.RovNode):
         x = self.plant.x[0]
         if j == 0:
             self.sent[rio.to_ns(t)] = time.monotonic_ns()   # the loop latency is measured from here
+            if len(self.sent) > 100:   # states no command answered (real time, a node down): forget the oldest
+                del self.sent[next(iter(self.sent))]
         self.pubs["odometry/truth"].publish(rio.odometry_msg(t, x[:6], x[6:], plain=True))   # first: critical path
         self.pubs["/clock"].publish(rio.clock_msg(t, plain=True))
         if j == 0:
@@ -142,8 +146,6 @@ class PlantNode(nc.RovNode):
         sent = self.sent.pop(ns, None)
         if sent is not None:   # the first command answering the state of step ns
             self.latency.append(time.monotonic_ns() - sent)
-            if len(self.sent) > 100:   # states no command answered (real time): forget them
-                self.sent = {k: v for k, v in self.sent.items() if k > ns}
         if self.p["mode"] == "realtime":
             self.V, self.cmd_ns = V, ns
             return
