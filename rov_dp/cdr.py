@@ -162,7 +162,8 @@ class _Gen:
                 if n is None:
                     L.append(f"{ind}o += -o % 4")
                     L.append(f"{ind}(n,) = unpack_from('<I', raw, o + 4); o += 4")
-                    L.append(f"{ind}if n > len(raw): raise CdrError(f'sequence of {{n}} elements in {{len(raw)}} bytes')")
+                    L.append(f"{ind}if n > len(raw): "
+                             "raise CdrError(f'sequence of {n} elements in {len(raw)} bytes')")
                     cnt = "n"
                 else:
                     cnt = str(n)
@@ -209,7 +210,8 @@ class _Gen:
                     L.append(f"{ind}buf += ALIGN[(len(buf) - 4) % 4][4]")
                     L.append(f"{ind}buf += pack('<I', len({seq}))")
                 else:
-                    L.append(f"{ind}if len({seq}) != {n}: raise CdrError(f'{f}: fixed array of {n} got {{len({seq})}}')")
+                    L.append(f"{ind}if len({seq}) != {n}: "
+                             f"raise CdrError(f'{f}: fixed array of {n} got {{len({seq})}}')")
                 if elem == "f8":
                     L.append(f"{ind}if len({seq}):")
                     L.append(f"{ind}    buf += ALIGN[(len(buf) - 4) % 8][8]")
