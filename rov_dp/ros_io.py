@@ -98,8 +98,14 @@ def to_ns(t: float) -> int:
 
 def stamp(t_or_ns) -> Time:
     """builtin_interfaces/Time from seconds (float) or nanoseconds (int)."""
+    return set_stamp(Time(), t_or_ns)
+
+
+def set_stamp(st, t_or_ns):
+    """Fill a Time (rclpy or plain rov_dp.cdr) in place from seconds (float) or nanoseconds (int); returns it."""
     ns = t_or_ns if isinstance(t_or_ns, (int, np.integer)) else to_ns(float(t_or_ns))
-    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+    st.sec, st.nanosec = int(ns // 1_000_000_000), int(ns % 1_000_000_000)
+    return st
 
 
 def stamp_to_ns(st: Time) -> int:
@@ -122,18 +128,13 @@ def step_index(ns: int, period: float) -> int:
 
 
 def clock_msg(t_or_ns, plain: bool = False) -> Clock:
-    if plain:
-        msg = cdr.PLAIN["rosgraph_msgs/msg/Clock"]()
-        ns = t_or_ns if isinstance(t_or_ns, (int, np.integer)) else to_ns(float(t_or_ns))
-        msg.clock.sec, msg.clock.nanosec = int(ns // 1_000_000_000), int(ns % 1_000_000_000)
-        return msg
-    return Clock(clock=stamp(t_or_ns))
+    msg = _new(Clock, plain)
+    set_stamp(msg.clock, t_or_ns)
+    return msg
 
 
 def _header(msg, t_or_ns, frame_id):
-    ns = t_or_ns if isinstance(t_or_ns, (int, np.integer)) else to_ns(float(t_or_ns))
-    st = msg.header.stamp   # set in place: the same code fills an rclpy or a plain (rov_dp.cdr) message
-    st.sec, st.nanosec = int(ns // 1_000_000_000), int(ns % 1_000_000_000)
+    set_stamp(msg.header.stamp, t_or_ns)   # in place: the same code fills an rclpy or a plain message
     msg.header.frame_id = frame_id
     return msg
 

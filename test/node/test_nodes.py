@@ -166,16 +166,22 @@ def _set_param(probe, name, kind, value, timeout=30.0):
     return fut.result().results[0]
 
 
-def test_controller_matches_the_core_and_takes_gain_changes_while_running(alone):
-    from rov_dp.l1 import L1Controller
-    probe = alone["controller"].probe()
-    probe.sub("wrench/command")
-    probe.sub("controller/r_ffp")
-    probe.sub("controller/sigma_hat")
+def _controller_probe(proc, *diagnostics):
+    """A started probe on a controller: wrench/command and the named diagnostics collected, publishers of the
+    estimate and the set-point matched."""
+    probe = proc.probe()
+    for topic in ("wrench/command", *diagnostics):
+        probe.sub(topic)
     odo, ref = probe.pub("odometry/filtered"), probe.pub("reference")
     probe.start()
     probe.wait_matched(odo, timeout=90)
     probe.wait_matched(ref, timeout=30)
+    return probe, odo, ref
+
+
+def test_controller_matches_the_core_and_takes_gain_changes_while_running(alone):
+    from rov_dp.l1 import L1Controller
+    probe, odo, ref = _controller_probe(alone["controller"], "controller/r_ffp", "controller/sigma_hat")
     ctrl = L1Controller.from_params(load_ros_params("controller.yaml", node="controller"), batch=1)
     ctrl.reset(1)
     r = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
@@ -215,13 +221,7 @@ def test_controller_matches_the_core_and_takes_gain_changes_while_running(alone)
 
 def test_pid_controller_matches_the_core_and_takes_gain_changes(alone):
     from rov_dp.pid import PIDController
-    probe = alone["controller_pid"].probe()
-    probe.sub("wrench/command")
-    probe.sub("controller/p")
-    odo, ref = probe.pub("odometry/filtered"), probe.pub("reference")
-    probe.start()
-    probe.wait_matched(odo, timeout=90)
-    probe.wait_matched(ref, timeout=30)
+    probe, odo, ref = _controller_probe(alone["controller_pid"], "controller/p")
     params = load_ros_params("controller.yaml", node="controller")
     ctrl = PIDController.from_params(params, batch=1)
     ctrl.reset(1)
