@@ -38,13 +38,11 @@ import numpy as np
 from numba import njit
 
 from rov_sim.params import VehicleParams, load_vehicle
-from rov_sim.thrusters import ThrusterModel, inverse_map, inverse_thrust, inverse_thrust_many, static_thrust
+from rov_sim.thrusters import ThrusterModel, inverse_map, inverse_thrust_many, static_thrust
 
 METHODS = ("pinv", "bounded")
 _MAX_ITER = 40         # active-set iterations cap (8 bounds: a handful are needed; the iterate is always feasible)
 _TOL = 1e-12
-_F = static_thrust        # the static map F and its inverse (rov_sim.thrusters; names kept for the tests)
-_inverse = inverse_thrust
 
 
 class Allocation(NamedTuple):

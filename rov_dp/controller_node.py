@@ -114,24 +114,26 @@ class ControllerNode(nc.RovNode):
         return None
 
     def on_reference(self, msg):
-        if self.guard.check("reference", msg) is None:
+        eta_r = self.guard.check("reference", msg)   # the checked set-point, decoded
+        if eta_r is None:
             return   # rejected: keep the last good set-point
         if self.lockstep:
-            self.join.put("reference", rio.stamp_to_ns(msg.header.stamp), msg)
+            self.join.put("reference", rio.stamp_to_ns(msg.header.stamp), eta_r)
         else:
-            self.ref = rio.pose_to_eta(msg)
+            self.ref = eta_r
 
     def on_filtered(self, msg):
-        if self.guard.check("odometry/filtered", msg) is None:
+        x_f = self.guard.check("odometry/filtered", msg)   # the checked estimate [eta; nu], decoded
+        if x_f is None:
             return   # rejected: no update on it
         ns = rio.stamp_to_ns(msg.header.stamp)
         if self.lockstep:
-            self.join.put("filtered", ns, msg)
+            self.join.put("filtered", ns, x_f)
         elif self.ref is not None:
-            self.compute(ns, rio.odometry_to_state(msg), self.ref)
+            self.compute(ns, x_f, self.ref)
 
     def control(self, ns, got):
-        self.compute(ns, rio.odometry_to_state(got["filtered"]), rio.pose_to_eta(got["reference"]))
+        self.compute(ns, got["filtered"], got["reference"])
 
     def compute(self, ns, x_f, r):
         tau = self.ctrl.update(x_f[None], r)[0]

@@ -197,10 +197,6 @@ def starting_kg(A_m, B_m, form: str = "algebraic", full: bool = False):
     return Kg if full else np.diag(Kg).copy()
 
 
-def _as_gain(value, name, batch, nonneg=False):
-    return as_gain(value, "" + name, batch, nonneg)
-
-
 class L1Controller:
     """The modified L1-adaptive controller; see the module docstring for the law. Batch-first, ROS-free."""
 
@@ -268,7 +264,7 @@ class L1Controller:
         self._loop_cache = {}
         self._gamma_limits = {}
         self.batch = int(batch)
-        self.kg = _as_gain(starting_kg(self.A_m, self.B_m, form) if Kg is None else Kg, "Kg", self.batch)
+        self.kg = as_gain(starting_kg(self.A_m, self.B_m, form) if Kg is None else Kg, "Kg", self.batch)
         self.gamma = np.zeros((1, 6))
         self.set_gains(gamma=np.full(6, 0.0) if gamma is None else gamma)
         self.reset(batch)
@@ -329,8 +325,8 @@ class L1Controller:
     def set_gains(self, kg=None, gamma=None):
         """Change Kg and/or Gamma at run time ((6,) or (batch, 6)); refused with ValueError if invalid or if
         Gamma makes the discrete adaptation loop unstable (the message gives the limits)."""
-        new_kg = self.kg if kg is None else _as_gain(kg, "Kg", self.batch)
-        new_gamma = self.gamma if gamma is None else _as_gain(gamma, "gamma", self.batch, nonneg=True)
+        new_kg = self.kg if kg is None else as_gain(kg, "Kg", self.batch)
+        new_gamma = self.gamma if gamma is None else as_gain(gamma, "gamma", self.batch, nonneg=True)
         if gamma is not None:
             for row in np.unique(new_gamma, axis=0):
                 rho = self.loop_radius(row)

@@ -211,10 +211,6 @@ def _coerce_overrides(node: Node, params: list[Param]) -> None:
             ov[p.name] = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in o.value])
 
 
-def check_mode(v):
-    return None if v in MODES else f"mode must be one of {list(MODES)}, got {v!r}"
-
-
 MODE_PARAM = Param("mode", "lockstep", "lockstep: the plant waits for each step's thruster command; realtime: "
                    "wall-clock plant, nodes work on the latest data", choices=MODES)
 

@@ -28,10 +28,6 @@ ROSOUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)  # rcl's own /rosout profile
 
 
-def _check_storage(v):
-    return None if v in ("mcap", "sqlite3") else f"storage must be 'mcap' or 'sqlite3', got {v!r}"
-
-
 PARAMS = [
     MODE_PARAM,
     Param("output", "", "bag directory to create (must not exist); empty = ./rov_dp_<date>_<time>"),
@@ -72,7 +68,7 @@ class Recorder(RovNode):
         plugin = StoragePlugin.MCAP if p["storage"] == "mcap" else StoragePlugin.SQLITE3
         self.writer = Writer(self.path, version=9, storage_plugin=plugin)
         self.writer.open()
-        self.conns, self.count, self.chunk_size = {}, 0, p["chunk_size"]
+        self.count, self.chunk_size = 0, p["chunk_size"]
         topics = [(t, TOPICS[t][0], qos(t, p["mode"])) for t in p["topics"]]
         if p["record_rosout"]:
             topics.append((*LOG_TOPIC, ROSOUT_QOS))

@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit, prange
 
 from .params import VehicleParams, load_vehicle
-from .thrusters import ThrusterModel
+from .thrusters import ThrusterModel, static_thrust
 from .vehicle import _FM, GimbalLockError, Vehicle, _rk4
 
 PARALLEL_MIN_BATCH = 16  # below this the thread start-up costs more than it saves (measured)
@@ -47,9 +47,7 @@ def _plant_member(n, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, 
     nt, m = Z.shape[1], Z.shape[2]
     iP, iq, it = nt, nt + 6 * m, nt + 6 * m + 6    # W[n] = [u (nt), Tc z[0] (6 x m), Tc u (6), tau (6)]
     for i in range(nt):         # static map of the held (saturated) commands: once, not once per step
-        v = min(1.0, max(-1.0, V[n, i]))
-        v2 = v * v
-        W[n, i] = EFF[n, i] * v * (c[4] + v2 * (c[3] + v2 * (c[2] + v2 * (c[1] + v2 * c[0]))))
+        W[n, i] = EFF[n, i] * static_thrust(min(1.0, max(-1.0, V[n, i])), c)
     for j in range(6):
         qj = 0.0
         for i in range(nt):

@@ -123,13 +123,7 @@ def test_fuzz_every_subscription_of_a_live_lockstep_graph(graph):
         assert acc > 0, (n, t, acc)      # the graph's own messages go on being accepted
     # the run continues to its end; then the others drain to the recorder, which closes the bag
     assert procs["plant"].wait(timeout=120) == 0, procs["plant"].output()[-3000:]
-    codes = {}
-    for group in ([pr for n, pr in procs.items() if n != "recorder"], [procs["recorder"]]):
-        for pr in group:   # one SIGINT each (a second one during interpreter shutdown would kill it: status -2)
-            if pr.alive():
-                os.killpg(pr.popen.pid, signal.SIGINT)
-        for pr in group:
-            codes[pr.name] = pr.wait(timeout=30)
+    codes = graph.stop_all(last=("recorder",), timeout=30)
     wall = time.monotonic() - t_start
     assert set(codes.values()) == {0}, codes
     offline = simulate("scenario_paper.yaml", "l1", duration=DUR, seed=SEED)

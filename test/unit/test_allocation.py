@@ -106,8 +106,8 @@ def test_inverse_map_matches_rov_sim(alloc):
     a = alloc["pinv"]
     f = np.concatenate([np.linspace(-35, 35, 2001), [a.f_peak, -a.f_peak, a.f_max, 0.0, 1e-9]])
     res = a.allocate(np.zeros(6))
-    from rov_dp.allocation import _inverse
-    ours = np.array([_inverse(x, a.coeffs, a.v_end, a.f_peak, a._thr[2:]) for x in f])
+    from rov_sim.thrusters import inverse_thrust
+    ours = np.array([inverse_thrust(x, a.coeffs, a.v_end, a.f_peak, a._thr[2:]) for x in f])
     np.testing.assert_allclose(ours, command_from_thrust(f, a.coeffs), atol=1e-12)
     inside = np.abs(f) <= a.f_peak
     np.testing.assert_allclose(thrust_from_command(ours[inside], a.coeffs), f[inside], atol=1e-10)
