@@ -17,6 +17,7 @@ from rclpy.parameter import Parameter
 
 from rov_dp import node_common as nc
 from rov_dp import ros_io as rio
+from rov_dp.params import GAIN_PARAMETERS
 
 P_ = nc.Param
 VEC_BIG = (-1e9, 1e9)
@@ -58,7 +59,7 @@ PARAMS = [
     P_("pid.anti_windup", False, "clamp the integral when |tau_NED| exceeds pid.tau_limit"),
     P_("pid.tau_limit", [1.0] * 6, "anti-windup limit per DOF", "N, N m", range=(1e-9, 1e9), length=6),
 ]
-GAINS = {"l1.kg": "kg", "l1.gamma": "gamma", "pid.p": "P", "pid.i": "I", "pid.d": "D", "pid.n": "N"}
+GAINS = {param: gain for gain, param in GAIN_PARAMETERS.items()}   # parameter -> set_gains name
 
 
 class ControllerNode(nc.RovNode):

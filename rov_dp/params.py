@@ -21,7 +21,11 @@ import numpy as np
 from rov_sim.config import ConfigError, config_path, load_yaml
 
 __all__ = ["ConfigError", "load_ros_params", "flatten", "get_float", "get_int", "get_bool", "get_str",
-           "get_choice", "get_vector"]
+           "get_choice", "get_vector", "GAIN_PARAMETERS"]
+
+# The controllers' run-time gains (rov_dp.l1 / rov_dp.pid set_gains names) -> the controller node's parameters
+# (config/controller.yaml): one table for the node, the tuner node and the tuner's params file.
+GAIN_PARAMETERS = {"kg": "l1.kg", "gamma": "l1.gamma", "P": "pid.p", "I": "pid.i", "D": "pid.d", "N": "pid.n"}
 
 def flatten(tree: dict, prefix: str = "") -> dict:
     """{'lqr': {'a': 1}} -> {'lqr.a': 1} (ROS's parameter naming); already-dotted keys pass through."""

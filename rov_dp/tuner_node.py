@@ -20,6 +20,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from rov_dp import node_common as nc
+from rov_dp.params import GAIN_PARAMETERS
 
 P_ = nc.Param
 PARAMS = [
@@ -118,8 +119,7 @@ class TunerNode(nc.RovNode):
             self.finish(1)
             return
         gains = gains_for(self.tuning.genes, res.genes[None, :], self.tuning.base)
-        names = {"kg": "l1.kg", "gamma": "l1.gamma", "P": "pid.p", "I": "pid.i", "D": "pid.d", "N": "pid.n"}
-        req = SetParameters.Request(parameters=[parameter_msg(names[g], arr[0]) for g, arr in gains.items()])
+        req = SetParameters.Request(parameters=[parameter_msg(GAIN_PARAMETERS[g], arr[0]) for g, arr in gains.items()])
         self.future = self.client.call_async(req)
 
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .ga import DIVERGED_COST, GAResult, minimize_batched
+from .params import GAIN_PARAMETERS
 
 DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
 
@@ -194,7 +195,7 @@ def params_yaml(tuning: Tuning, genes, cost: float, node: str = "/**/controller"
     gains = gains_for(tuning.genes, np.asarray(genes, dtype=float)[None, :], tuning.base)
     block = {}
     for gain, arr in gains.items():
-        block["kg" if gain == "kg" else gain.lower()] = [float(v) for v in arr[0]]
+        block[GAIN_PARAMETERS[gain].split(".", 1)[1]] = [float(v) for v in arr[0]]
     if tuning.controller == "l1" and "kg" in gains:
         block["kg_source"] = "parameter"
     params = {"type": tuning.controller, tuning.controller: block}

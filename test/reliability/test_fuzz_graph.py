@@ -19,9 +19,7 @@ takes those ticks (best effort, depth 1: junk can set a node's clock back or hol
 judge stamps against the latest of their clock and the stamps they accepted, never going back (Guard._now), so the
 step's real input is never refused as "future" and lockstep goes on (before that fix 2 of 5 runs stalled)."""
 import collections
-import os
 import random
-import signal
 import sys
 import time
 from pathlib import Path
