@@ -94,9 +94,9 @@ def closed_loop_radius(A_L, B_L, K, Ts: float) -> float:
 
 def _thruster_ss(num, den):
     """Controllable canonical (A, B, C) of a strictly proper K_th(s) = num/den (rov_sim.thrusters' realisation)."""
-    from rov_sim.thrusters import ThrusterDynamics
-    d = ThrusterDynamics(num, den, dt=1.0)
-    return d.A, d.B[:, 0], d.C[0]
+    from rov_sim.thrusters import canonical_realisation
+    A, B, C = canonical_realisation(num, den)
+    return A, B[:, 0], C[0]
 
 
 def augment_thrusters(A_L, B_L, num, den):

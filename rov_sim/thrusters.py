@@ -9,6 +9,7 @@ command_from_thrust   exact F^-1 on the rising branch |V| <= V* (~0.9717, where 
                       `inverse_thrust` where Newton is not at round-off), shared with rov_dp.allocation's
                       kernel; ~50 ns a value instead of a 60-step numpy bisection (~5 ms a call).
 ThrusterDynamics      K(s) = (6136 s + 108700) / (s^3 + 89 s^2 + 9258 s + 108700)           ([vB] Eq. 19)
+                      in controllable canonical form (`canonical_realisation`, also rov_dp.lqr's),
                       discretised exactly for a command held over the plant step (zero-order hold); it returns
                       the force averaged over the step, which is what a step of RK4 with constant tau should see.
 """
@@ -196,6 +197,23 @@ def max_thrust(coeffs) -> float:
     return float(np.polyval(_odd_poly(coeffs), 1.0))
 
 
+def canonical_realisation(num, den):
+    """Controllable canonical (A (n x n), B (n x 1), C (1 x n)) of a strictly proper K(s) = num/den
+    (coefficients highest power first); shared by ThrusterDynamics and rov_dp.lqr's thruster-augmented design."""
+    num = np.atleast_1d(np.asarray(num, dtype=float))
+    den = np.atleast_1d(np.asarray(den, dtype=float))
+    num, den = num / den[0], den / den[0]
+    n = den.size - 1
+    A = np.zeros((n, n))
+    A[:-1, 1:] = np.eye(n - 1)
+    A[-1, :] = -den[:0:-1]
+    B = np.zeros((n, 1))
+    B[-1, 0] = 1.0
+    C = np.zeros((1, n))
+    C[0, : num.size] = num[::-1]
+    return A, B, C
+
+
 class ThrusterDynamics:
     """Exact ZOH discretisation of K(s) in controllable canonical form, for n thrusters, batch-first.
 
@@ -203,17 +221,8 @@ class ThrusterDynamics:
     """
 
     def __init__(self, num, den, dt: float):
-        num = np.atleast_1d(np.asarray(num, dtype=float))
-        den = np.atleast_1d(np.asarray(den, dtype=float))
-        num, den = num / den[0], den / den[0]
-        n = den.size - 1
-        A = np.zeros((n, n))
-        A[:-1, 1:] = np.eye(n - 1)
-        A[-1, :] = -den[:0:-1]
-        B = np.zeros((n, 1))
-        B[-1, 0] = 1.0
-        C = np.zeros((1, n))
-        C[0, : num.size] = num[::-1]
+        A, B, C = canonical_realisation(num, den)
+        n = A.shape[0]
         # Van Loan: expm of [[A, I, 0], [0, 0, I], [0, 0, 0]] dt gives e^{A dt}, int e^{As}, int int e^{As}.
         big = np.zeros((3 * n, 3 * n))
         big[:n, :n] = A

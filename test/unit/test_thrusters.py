@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from rov_sim.thrusters import (ThrusterDynamics, command_from_thrust, configuration_matrix, max_thrust,
-                               thrust_from_command)
+from rov_sim.thrusters import (ThrusterDynamics, canonical_realisation, command_from_thrust, configuration_matrix,
+                               max_thrust, thrust_from_command)
 
 
 @pytest.fixture(scope="module")
@@ -67,3 +67,11 @@ def test_dynamics_dc_gain_rise_and_settling(params):
         z, _ = dyn.step(z, np.ones(1))
         ends.append((dyn.C @ z[0].T)[0])
     np.testing.assert_allclose(ends, ys, atol=1e-6)
+
+
+def test_canonical_realisation_is_the_transfer_function(params):
+    num, den = params.thruster_num, params.thruster_den
+    A, B, C = canonical_realisation(num, den)
+    for s in (0.0, 1.0, 30j, 5.0 + 200j):
+        K = (C @ np.linalg.solve(s * np.eye(A.shape[0]) - A, B))[0, 0]
+        assert K == pytest.approx(np.polyval(num, s) / np.polyval(den, s), rel=1e-12)
