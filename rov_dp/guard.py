@@ -38,6 +38,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from rov_dp import ros_io as rio
 from rov_dp import validation as va
+from rov_dp.node_common import TOPIC_KEYS
 
 DIAGNOSTICS_TOPIC = "diagnostics"
 # reliable + transient-local depth 1: a monitor that joins late gets the latest counts; keep-last 1 never blocks
@@ -51,10 +52,6 @@ def vehicle_wrench_bound(vehicle="bluerov2_heavy.yaml"):
     from rov_sim.thrusters import ThrusterModel
     tm = ThrusterModel(load_vehicle(vehicle), 0.01)
     return va.wrench_bound(tm.T, tm.f_max)
-
-
-def _key(topic: str) -> str:
-    return topic if topic == "/clock" else topic.rsplit("/rov/", 1)[-1]
 
 
 class Guard:
@@ -80,7 +77,7 @@ class Guard:
 
     # --- the entry point ---------------------------------------------------------------------------------------
     def check(self, topic: str, msg):
-        key = _key(topic)
+        key = rio.relative_topic(topic, TOPIC_KEYS)
         try:
             value, reason = getattr(self, "_clock" if key == "/clock" else "_" + key.replace("/", "_"))(msg)
         except rio.MessageError as e:      # a decoder found what the cheap checks did not
@@ -101,7 +98,7 @@ class Guard:
 
     def reject(self, topic: str, reason: str) -> None:
         """Count (and log, rate-limited) a rejection or correction of a message on topic."""
-        key = _key(topic)
+        key = rio.relative_topic(topic, TOPIC_KEYS)
         line = self.counter.record(key, reason)
         if line and va.reason_code(reason) in va.CORRECTIONS:
             self.node.get_logger().info(line)

@@ -63,6 +63,7 @@ TOPICS = {
 DIAGNOSTICS = ("lqr", "adaptive", "sigma_hat", "r_ffp", "p", "i", "d", "r_1")
 for _k in DIAGNOSTICS:
     TOPICS[f"controller/{_k}"] = ("geometry_msgs/msg/WrenchStamped", "diagnostic")
+TOPIC_KEYS = frozenset(TOPICS)   # what rov_dp.ros_io.relative_topic resolves a topic under any namespace to
 
 
 def msg_class(type_name: str):
@@ -278,7 +279,8 @@ class WirePublisher:
 
 
 def _key(topic: str) -> str:
-    return topic if topic in TOPICS else next(k for k in TOPICS if topic.endswith("/" + k) or topic == k)
+    from rov_dp.ros_io import relative_topic   # here: ros_io loads message modules the recorder does not need
+    return relative_topic(topic, TOPIC_KEYS)
 
 
 # --- lockstep join ----------------------------------------------------------------------------------------------

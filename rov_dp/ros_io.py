@@ -489,20 +489,30 @@ def measurements_to_msgs(ns: int, measurements, rho: float, g: float, plain: boo
     return out
 
 
+def relative_topic(topic: str, keys: frozenset[str]) -> str:
+    """The key of `keys` that `topic` names: the key itself or the key under any namespace ('sensors/imu',
+    '/rov/sensors/imu', '/auv2/sensors/imu' -> 'sensors/imu'; the longest if several would match); KeyError if
+    none does. A set, so the usual case (a node names its topics by their keys) is one hash look-up."""
+    return topic if topic in keys else _namespaced_key(topic, keys)
+
+
+@lru_cache(maxsize=1024)
+def _namespaced_key(topic: str, keys: frozenset[str]) -> str:
+    found = [k for k in keys if topic.endswith("/" + k)]
+    if not found:
+        raise KeyError(f"{topic}: not one of the topics {sorted(keys)}")
+    return max(found, key=len)
+
+
+INSTRUMENT_TOPICS = frozenset(SENSOR_TOPICS.values())
+
+
 def instrument_topic(topic: str) -> str:
     """'sensors/imu' for 'sensors/imu', '/rov/sensors/imu', ...; MessageError for other topics."""
-    key = _INSTRUMENT_KEYS.get(topic)
-    if key is None:
-        for v in set(SENSOR_TOPICS.values()):
-            if topic == v or topic.endswith("/" + v):
-                _INSTRUMENT_KEYS[topic] = key = v
-                break
-        else:
-            raise MessageError(f"{topic}: not an instrument topic ({sorted(set(SENSOR_TOPICS.values()))})")
-    return key
-
-
-_INSTRUMENT_KEYS: dict[str, str] = {}
+    try:
+        return relative_topic(topic, INSTRUMENT_TOPICS)
+    except KeyError:
+        raise MessageError(f"{topic}: not an instrument topic ({sorted(INSTRUMENT_TOPICS)})") from None
 
 
 @lru_cache(maxsize=256)

@@ -5,6 +5,7 @@ import numpy as np
 import rclpy
 from rclpy.parameter import Parameter
 from rclpy.time import Time
+from sensor_msgs.msg import Imu
 
 from rov_dp import ros_io as rio
 from rov_dp.guard import Guard
@@ -51,6 +52,23 @@ def test_clock_held_behind_by_a_flood_does_not_stall_the_data():
         assert g.check("thrusters/command", stale) is None
         assert g.counter.counts == {("reference", "future_stamp"): 1, ("thrusters/command", "command_clamped"): 1,
                                     ("thrusters/command", "stale_stamp"): 1}
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
+
+
+def test_topics_under_any_namespace_are_checked_and_counted_by_their_key():
+    rclpy.init(args=[])
+    try:
+        node = rclpy.create_node("guard_ns", parameter_overrides=[
+            Parameter("use_sim_time", Parameter.Type.BOOL, True)])   # sim time 0: no stamp checks yet
+        g = Guard(node)
+        for topic in ("reference", "/rov/reference", "/auv2/reference", "/fleet/auv_7/reference"):
+            assert g.check(topic, rio.pose_msg(0, np.zeros(6))) is not None, topic
+        assert g.check("/auv2/sensors/imu", Imu()) is None        # empty frame: rejected, counted by its key
+        g.reject("/fleet/auv_7/sensors/depth", "undecodable: truncated")
+        assert g.counter.accepted == {"reference": 4}
+        assert g.counter.counts == {("sensors/imu", "empty_frame_id"): 1, ("sensors/depth", "undecodable"): 1}
         node.destroy_node()
     finally:
         rclpy.shutdown()

@@ -188,6 +188,21 @@ def test_unknown_instrument_topic_is_refused():
         rio.msg_to_measurements("sensors/sonar", Imu(), 1000.0, 9.82)
 
 
+def test_topics_under_any_namespace_map_to_their_keys():
+    from rov_dp.node_common import TOPIC_KEYS
+    for ns in ("", "/rov/", "/auv2/", "/fleet/auv_7/", "rov/"):
+        assert rio.relative_topic(ns + "sensors/imu", TOPIC_KEYS) == "sensors/imu"
+        assert rio.relative_topic(ns + "controller/p", TOPIC_KEYS) == "controller/p"
+        assert rio.instrument_topic(ns + "sensors/dvl") == "sensors/dvl"
+    assert rio.relative_topic("/clock", TOPIC_KEYS) == "/clock"
+    assert rio.relative_topic("/x/wrench/command", frozenset({"command", "wrench/command"})) == "wrench/command"
+    for bad in ("imu", "/rov/sensors/imu2", "xsensors/imu", "/rov/clock"):
+        with pytest.raises(KeyError, match="not one of the topics"):
+            rio.relative_topic(bad, TOPIC_KEYS)
+    with pytest.raises(rio.MessageError, match="not an instrument topic"):
+        rio.instrument_topic("/auv2/odometry/truth")
+
+
 def test_as_vector_names_the_problem():
     with pytest.raises(rio.MessageError, match="gains: not numeric"):
         rio.as_vector(["a"], 1, "gains")
