@@ -24,6 +24,16 @@ def fresh_domain() -> int:
     return d
 
 
+def run_sh_domain(p: subprocess.Popen) -> int:
+    """The ROS_DOMAIN_ID launch_scripts/run.sh chose, read from its status line ("run.sh: domain N, ...") on the
+    text stdout of the running script p; the lines before it are consumed."""
+    while True:
+        line = p.stdout.readline()
+        assert line, "run.sh ended before printing its domain"
+        if line.startswith("run.sh: domain"):
+            return int(line.split()[2].rstrip(","))
+
+
 def node_env(domain: int, log_dir: Path) -> dict:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1",

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "system"))
+from dds_harness import run_sh_domain  # noqa: E402
 from test_graph import decode, finish, no_processes_left, read_bag, run_sh  # noqa: E402
 
 from rov_dp import ros_io as rio  # noqa: E402
@@ -26,12 +27,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def _wait_running(p, out, timeout=180):
     """The domain run.sh printed, once the plant logs 'running'."""
-    domain = None
-    while domain is None:
-        line = p.stdout.readline()
-        assert line, "run.sh ended before printing its domain"
-        if line.startswith("run.sh: domain"):
-            domain = int(line.split()[2].rstrip(","))
+    domain = run_sh_domain(p)
     log = out / "logs" / "plant.log"
     end = time.monotonic() + timeout
     while "running" not in (log.read_text() if log.exists() else ""):

@@ -26,21 +26,13 @@ T_FAIL, DUR, SEED, THRUSTER = 20.0, 40.0, 8, 2
 K_FAIL = int(round(T_FAIL / 0.1))
 
 
-def _domain(p):
-    while True:
-        line = p.stdout.readline()
-        assert line, "run.sh ended before printing its domain"
-        if line.startswith("run.sh: domain"):
-            return int(line.split()[2].rstrip(","))
-
-
 def test_failed_thrusters_set_at_run_time_zeroes_its_command_and_keeps_station(tmp_path):
     from rcl_interfaces.msg import Parameter as ParamMsg
     from rcl_interfaces.msg import ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
     from rosgraph_msgs.msg import Clock
 
-    from dds_harness import Probe
+    from dds_harness import Probe, run_sh_domain
     from rov_dp.node_common import qos
     from test_fault_scenarios import FailAt, xy_error
 
@@ -52,7 +44,7 @@ def test_failed_thrusters_set_at_run_time_zeroes_its_command_and_keeps_station(t
     out = tmp_path / "run"
     p = run_sh(out, "--controller", "l1", "--mode", "lockstep", "--duration", DUR, "--seed", SEED,
                "--scenario", sc_file)
-    probe = Probe(_domain(p))
+    probe = Probe(run_sh_domain(p))
     client = probe.node.create_client(SetParameters, "allocator/set_parameters")
     req = SetParameters.Request(parameters=[ParamMsg(name="failed_thrusters", value=ParameterValue(
         type=ParameterType.PARAMETER_INTEGER_ARRAY, integer_array_value=[THRUSTER]))])
