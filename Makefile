@@ -21,7 +21,7 @@ $(VENV)/.deps: requirements.txt
 	@touch $@
 
 # The package itself (editable) plus its ament index entry, share/ files and lib/rov_dp executables.
-$(VENV)/.pkg: $(VENV)/.deps setup.py setup.cfg package.xml tools/install_ament.py
+$(VENV)/.pkg: $(VENV)/.deps setup.py rov_dp/executables.py setup.cfg package.xml tools/install_ament.py
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	$(PY) tools/install_ament.py $(VENV)
 	@touch $@

@@ -1,23 +1,16 @@
 """ament_python package rov_dp: `colcon build` puts the executables in lib/rov_dp (setup.cfg)."""
+import runpy
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 package_name = "rov_dp"
 
-# Executables: ROS nodes (thin) and the command-line tool. Later issues add to NODES.
-NODES = {
-    "plant": "rov_sim.plant_node:main",
-    "sensors": "rov_sim.sensors_node:main",
-    "kalman": "rov_dp.kalman_node:main",
-    "controller": "rov_dp.controller_node:main",
-    "allocator": "rov_dp.allocator_node:main",
-    "scenario": "rov_dp.scenario_node:main",
-    "recorder": "rov_dp.recorder_node:main",
-    "container": "rov_dp.container_node:main",  # several of the nodes above in one process (composition)
-    "tuner": "rov_dp.tuner_node:main",
-    "ros2": "rov_dp.ros2_shim:main",  # `ros2 run rov_dp <exe>` without ros2cli; defers to a real ros2 on PATH
-}
+# Executables: name -> entry point, kept in rov_dp/executables.py (the preload server runs the same table);
+# read without importing the package
+_EXE = runpy.run_path(str(Path(__file__).resolve().parent / "rov_dp" / "executables.py"))
+EXECUTABLES = {**_EXE["NODES"], **_EXE["LAUNCHERS"]}
 
 setup(
     name=package_name,
@@ -36,7 +29,7 @@ setup(
     description="Dynamic positioning of a BlueROV2 Heavy: modified L1-adaptive control, PID, Kalman, GA tuning",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [f"{name} = {target}" for name, target in NODES.items()]
+        "console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]
         + ["rov-dp = rov_dp.cli:main"],
     },
 )

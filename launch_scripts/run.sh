@@ -5,6 +5,7 @@
 #                         [--nodes plant,sensors,kalman,controller,allocator,scenario,recorder]
 #                         [--scenario FILE] [--method pinv|bounded] [--storage mcap|sqlite3]
 #                         [--params-file NODE=FILE ...] [--timeout S] [--keep-going] [--compose a,b,c]
+#                         [--no-preload]
 #
 # What it does: picks a fresh ROS_DOMAIN_ID with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (the run sees no other
 # graph), starts the recorder, then the other nodes (`ros2 run rov_dp <exe>`, each in its own process group),
@@ -16,6 +17,10 @@
 # on when a node other than the plant dies (fault experiments: kill the allocator, watch the plant's fail-safe).
 # --compose a,b,c runs those nodes in one process (`ros2 run rov_dp container`, same nodes, parameters, topics):
 # fewer processes to start and no process hop between them, so a lockstep run is faster (bench_graph.py).
+# Start-up: with two or more processes to start, they are forked from one warmed-up preload server
+# (rov_dp.preload: imports and numba kernels loaded once; each node still its own process, process group, log
+# and DDS participant); --no-preload starts each afresh. With ROV_DP_EXIT_WITH_PARENT set in its environment,
+# the script ends the run (as on Ctrl-C) when the process that started it dies.
 #
 # DIR/ afterwards: bag/ (rosbag2, MCAP by default), params/<node>.yaml (the exact parameters each node used,
 # loadable with --params-file), logs/<node>.log (each node's output), run.yaml (command, domain, exit codes),
@@ -32,8 +37,8 @@ t0=$(date +%s.%N)      # launch: start-up is measured from here (bench_graph.py)
 t0_ns=$(date +%s%N)
 orig_args=("$@")
 controller=l1 mode=lockstep duration="" seed=-1 out="" nodes="$ALL_NODES" scenario=scenario_paper.yaml
-method=pinv storage=mcap timeout="" extra_params=() keep_going=0 compose=""
-usage() { sed -n '2,7p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-2}"; }
+method=pinv storage=mcap timeout="" extra_params=() keep_going=0 compose="" preload=1
+usage() { sed -n '2,8p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-2}"; }
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --controller) controller="$2"; shift 2 ;;
@@ -49,6 +54,7 @@ while [[ $# -gt 0 ]]; do
     --timeout) timeout="$2"; shift 2 ;;
     --keep-going) keep_going=1; shift ;;
     --compose) compose="$2"; shift 2 ;;
+    --no-preload) preload=0; shift ;;
     -h|--help) usage 0 ;;
     *) echo "run.sh: unknown argument '$1'" >&2; usage ;;
   esac
@@ -162,6 +168,9 @@ teardown() {
     kill -KILL -- "-$guard" 2>/dev/null; wait "$guard" 2>/dev/null
   fi
   for n in "${!PID[@]}"; do kill -KILL -- "-${PID[$n]}" 2>/dev/null; done   # no orphans, whatever happened
+  stop_preload
+  [[ -n "${parent_watch:-}" ]] && kill -KILL "$parent_watch" 2>/dev/null
+  return 0
 }
 interrupted=0
 trap 'interrupted=1' INT TERM
@@ -179,6 +188,30 @@ start_container() {
   ros2 run rov_dp container "${cargs[@]}" > "$out/logs/container.log" 2>&1 &
   PID[container]=$!
 }
+# --- preload server: the processes below fork from one warmed-up Python process (rov_dp.preload) --------------
+preload_pid="" preload_dir=""
+procs=0; for n in "${node_list[@]}"; do in_container "$n" || procs=$((procs + 1)); done; [[ -n "$compose" ]] && procs=$((procs + 1))
+if (( preload && procs > 1 )); then
+  preload_dir="$(mktemp -d "${TMPDIR:-/tmp}/rov_dp_preload.XXXXXX")"
+  ros2 run rov_dp preload --socket "$preload_dir/sock" > "$out/logs/preload.log" 2>&1 &
+  preload_pid=$!
+  for _ in $(seq 250); do [[ -S "$preload_dir/sock" ]] && break; kill -0 "$preload_pid" 2>/dev/null || break; sleep 0.02; done
+  if [[ -S "$preload_dir/sock" ]]; then export ROV_DP_PRELOAD="$preload_dir/sock"; else echo "run.sh: no preload server (see $out/logs/preload.log); starting each node afresh" >&2; fi
+fi
+stop_preload() {
+  [[ -z "$preload_pid" ]] && return 0
+  kill -TERM -- "-$preload_pid" 2>/dev/null
+  for _ in $(seq 100); do kill -0 "$preload_pid" 2>/dev/null || break; sleep 0.05; done
+  kill -KILL -- "-$preload_pid" 2>/dev/null; wait "$preload_pid" 2>/dev/null
+  rm -rf "$preload_dir"; preload_pid=""
+}
+if [[ -n "${ROV_DP_EXIT_WITH_PARENT:-}" ]]; then   # set by our caller: end the run when the caller dies
+  launcher=$PPID
+  ( while kill -0 "$launcher" 2>/dev/null && [[ "$(ps -o ppid= -p $$ 2>/dev/null | tr -d ' ')" == "$launcher" ]]; do sleep 0.5; done
+    kill -TERM $$ 2>/dev/null ) &
+  parent_watch=$!
+  disown "$parent_watch"   # no job-control notice when the teardown kills it
+fi
 [[ ",$nodes," == *",recorder,"* ]] && start recorder
 for n in sensors kalman controller allocator scenario; do [[ ",$nodes," == *",$n,"* ]] && start "$n"; done
 [[ ",$nodes," == *",plant,"* ]] && start plant

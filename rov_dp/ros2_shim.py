@@ -1,6 +1,8 @@
 """`ros2` for environments without ros2cli (the pip-installed ROS of this project): supports `ros2 run PKG EXE
 [args...]` by finding <prefix>/lib/<PKG>/<EXE> over AMENT_PREFIX_PATH (what ros2run does), and hands every
-command to a real ros2cli instead when one is on PATH (any `ros2` that is not this launcher).
+command to a real ros2cli instead when one is on PATH (any `ros2` that is not this launcher). With
+ROV_DP_PRELOAD set (launch_scripts/run.sh does), an rov_dp node is forked from the preload server instead of
+started afresh (rov_dp.preload: same process model, ~1 s less start-up each); without a server, as usual.
 """
 from __future__ import annotations
 
@@ -80,6 +82,14 @@ def main(argv: list[str] | None = None) -> int:
     except LookupError as e:
         print(str(e), file=sys.stderr)
         return 1
+    sock = os.environ.get("ROV_DP_PRELOAD")
+    if sock and pkg == "rov_dp":
+        from rov_dp.executables import NODES
+        from rov_dp.preload import run_via_server
+        if exe in NODES:
+            code = run_via_server(sock, exe, [str(path), *rest])
+            if code is not None:
+                return code
     sys.stdout.flush()
     os.execv(str(path), [str(path), *rest])
     return 0  # not reached

@@ -10,9 +10,10 @@ Measured:
   graph's processes over the run, in cores (target <= 0.5);
 * start-up: from run.sh's start (launch) to the first thruster command in the bag (recorder's receive time)
   (target <= 3 s).
-Each is measured twice: every node in its own process (run.sh's default: 7 processes + the launcher) and with
-the loop's six nodes in one process (run.sh --compose plant,sensors,kalman,controller,allocator,scenario; the
-recorder stays separate). Usage: python test/benchmarks/bench_graph.py [--strict] [--repeat N] (exit 1 if a
+Each is measured three times: every node in its own process (run.sh's default: 7 node processes forked by the
+preload server, + the launcher), the same with every process started afresh (--no-preload), and with the loop's
+six nodes in one process (run.sh --compose plant,sensors,kalman,controller,allocator,scenario; the recorder
+stays separate). A node's CPU is that of its process group (a forked node joins its launcher's group). Usage: python test/benchmarks/bench_graph.py [--strict] [--repeat N] (exit 1 if a
 target is missed with --strict; each figure is the best of N runs, default 1). The machine's load average
 before and after is printed with the results: on 2 cores, other work inflates every figure.
 """
@@ -62,15 +63,23 @@ def plant_report(out: Path, composed: bool) -> tuple[float, float, float]:
     return t / wall, med, p99
 
 
-def cpu_seconds(pid: int) -> float:
-    try:
-        f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return float("nan")
-    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+def cpu_seconds(pgid: int) -> float:
+    """CPU time of every process in the process group `pgid` (run.sh starts each node in its own group; a node
+    forked by the preload server joins the group of the launcher that asked for it)."""
+    total, found = 0, False
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            f = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(f[2]) == pgid:
+            total += int(f[11]) + int(f[12])
+            found = True
+    return total / os.sysconf("SC_CLK_TCK") if found else float("nan")
 
 
 COMPOSE = ["--compose", "plant,sensors,kalman,controller,allocator,scenario"]
+FRESH = ["--no-preload"]
 
 
 def run(out: Path, mode: str, duration: float, sample_cpu: bool = False, extra=()):
@@ -80,7 +89,7 @@ def run(out: Path, mode: str, duration: float, sample_cpu: bool = False, extra=(
     cpu = {}
     if sample_cpu:   # the nodes' CPU time from 2 s after the graph runs until 2 s before its end
         def sample():
-            log = out / "logs" / ("container.log" if extra else "plant.log")
+            log = out / "logs" / ("container.log" if "--compose" in extra else "plant.log")
             while p.poll() is None and "running" not in (log.read_text() if log.exists() else ""):
                 time.sleep(0.1)
             time.sleep(2.0)
@@ -102,13 +111,14 @@ def run(out: Path, mode: str, duration: float, sample_cpu: bool = False, extra=(
 
 def measure(tmp: Path, label: str, extra, repeat: int = 1) -> tuple[list, dict]:
     results = []
-    tmp = tmp / ("composed" if extra else "separate")
+    tmp = tmp / label.strip(", ").replace(" ", "_") if label else tmp / "separate"
+    composed = "--compose" in extra
     speed = startup = med = p99 = total = None
     cpu_best = {}
     for i in range(repeat):
         ls = tmp / f"ls{i}"
         run(ls, "lockstep", 60, extra=extra)
-        sp, _, _ = plant_report(ls, bool(extra))
+        sp, _, _ = plant_report(ls, composed)
         rt = receive_times(ls / "bag", ("thrusters/command",))
         started = yaml.safe_load((ls / "run.yaml").read_text())["started_ns"]
         su = (min(rt["thrusters/command"].values()) - started) / 1e9
@@ -116,7 +126,7 @@ def measure(tmp: Path, label: str, extra, repeat: int = 1) -> tuple[list, dict]:
         startup = su if startup is None else min(startup, su)
         rtd = tmp / f"rt{i}"
         cpu = run(rtd, "realtime", 20, sample_cpu=True, extra=extra)
-        _, m, p = plant_report(rtd, bool(extra))
+        _, m, p = plant_report(rtd, composed)
         if p99 is None or p < p99:
             med, p99 = m, p
         tot = sum(cpu.values())
@@ -135,9 +145,10 @@ def main(strict: bool = False, repeat: int = 1) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         sep, cpu_sep = measure(Path(tmp), "", (), repeat)
         comp, cpu_comp = measure(Path(tmp), ", composed", COMPOSE, repeat)
+        fresh, _ = measure(Path(tmp), ", no preload", FRESH, repeat)
     load1 = Path("/proc/loadavg").read_text().split()[:3]
     print(f"bench_graph (load average before {' '.join(load0)}, after {' '.join(load1)}, {os.cpu_count()} cores)")
-    for name, val, target, ok in sep + comp:
+    for name, val, target, ok in sep + fresh + comp:
         print(f"  {name:52s} {val:9.3f}   target {target:6s} {'ok' if ok else 'MISSED'}")
     print("  CPU per process [cores]: " + ", ".join(f"{n} {c:.3f}" for n, c in sorted(cpu_sep.items())))
     print("  CPU per process [cores], composed: " + ", ".join(f"{n} {c:.3f}" for n, c in sorted(cpu_comp.items())))
