@@ -21,6 +21,7 @@ Decisions (DESIGN.md is silent on them):
 """
 from __future__ import annotations
 
+import array
 import math
 import signal
 import sys
@@ -198,18 +199,28 @@ def declare(node: Node, params: list[Param], validate: Callable[[dict], str | No
 
 
 def _coerce_overrides(node: Node, params: list[Param]) -> None:
-    """`-p duration:=5` or `[1, 2]` for a double (array) parameter: read the integers as doubles, as a user
-    means them (rcl types `5` as an integer and would refuse it for a double parameter)."""
+    """`-p duration:=5` or `[1, 2]` for a double (array) parameter: rcl types them as integers and would refuse
+    them for a double parameter; read them as doubles (_ints_as_doubles)."""
     ov = node._parameter_overrides  # noqa: SLF001 - rclpy has no public API for the overrides
     for p in params:
         o = ov.get(p.name)
-        if o is None:
+        if o is None or o.type_ not in (Parameter.Type.INTEGER, Parameter.Type.INTEGER_ARRAY):
             continue
-        if isinstance(p.default, float) and o.type_ == Parameter.Type.INTEGER:
-            ov[p.name] = Parameter(p.name, Parameter.Type.DOUBLE, float(o.value))
-        elif (isinstance(p.default, list) and p.default and isinstance(p.default[0], float)
-              and o.type_ == Parameter.Type.INTEGER_ARRAY):
-            ov[p.name] = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in o.value])
+        v = _ints_as_doubles(p.default, o.value)
+        if v is not o.value:
+            t = Parameter.Type.DOUBLE if o.type_ == Parameter.Type.INTEGER else Parameter.Type.DOUBLE_ARRAY
+            ov[p.name] = Parameter(p.name, t, v)
+
+
+def _ints_as_doubles(default, value):
+    """`value` with its integers as floats where `default` is a float (list), as a user means `5` or `[1, 2]` for
+    such a parameter; else `value` itself."""
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if (isinstance(default, list) and default and isinstance(default[0], float)
+            and isinstance(value, (list, tuple, array.array))):   # what rclpy takes for an integer array
+        return [float(x) if isinstance(x, int) and not isinstance(x, bool) else x for x in value]
+    return value
 
 
 MODE_PARAM = Param("mode", "lockstep", "lockstep: the plant waits for each step's thruster command; realtime: "
@@ -516,10 +527,5 @@ def with_file_defaults(params: list[Param], file: str, node: str) -> list[Param]
         values = load_ros_params(file, node=node)
     except ValueError as e:
         raise StartupError(str(e)) from None
-    def coerce(p, v):
-        if isinstance(p.default, float) and isinstance(v, int) and not isinstance(v, bool):
-            return float(v)
-        if isinstance(p.default, list) and p.default and isinstance(p.default[0], float) and isinstance(v, list):
-            return [float(x) if isinstance(x, int) and not isinstance(x, bool) else x for x in v]
-        return v
-    return [replace(p, default=coerce(p, values[p.name])) if p.name in values else p for p in params]
+    return [replace(p, default=_ints_as_doubles(p.default, values[p.name])) if p.name in values else p
+            for p in params]
