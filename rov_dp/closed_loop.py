@@ -319,55 +319,16 @@ def simulate(scenario=None, controller: str = "l1", duration=None, seed=None, ba
     all_alive = True
     frozen = None
     tau_applied = np.zeros((N, 6))
-    t_kf = 0.0
     x_f_prev = kf.x.copy()
-    kf_predict, kf_update = kf.predict, kf.update
+    fuse = kf.fuse   # predict to t, then one stacked update of what is due at t (kalman.py; the filter node's too)
     ctrl_update = ctrl.update
     sens_step = sensors.step
     plant_step = plant.step
     cur_vel = current.velocity
     no_faults = faults.empty
     fcur, fkw = faults.current, faults.plant_kwargs
-    squeeze = N > 1 and common_noise
     thr_acc = np.zeros((N, nt))
     ok_buf = np.ones(N, dtype=bool)
-    stacks = {}
-
-    def fuse(t, meas, tau_in):
-        nonlocal t_kf
-        if t > t_kf:
-            kf_predict(tau_in, t - t_kf)
-            t_kf = t
-        if not meas:
-            return
-        zs = [m.z[0] if squeeze and m.z.shape[0] == 1 else m.z for m in meas]
-        if len(meas) == 1:
-            kf_update(zs[0], meas[0].indices, meas[0].R)
-            return
-        # simultaneous measurements: one stacked update, block-diagonal R (independent sensor noises; equal to
-        # fusing them one after the other, KalmanFilter docstring), cached per set of sensors
-        key = tuple((m.name, id(m.R)) for m in meas)
-        st = stacks.get(key)
-        if st is None:
-            idx = np.concatenate([m.indices for m in meas])
-            if np.unique(idx).size != idx.size:
-                st = False                      # overlapping sensors: fuse one after the other
-            else:
-                R = np.zeros((idx.size, idx.size))
-                o = 0
-                for m in meas:
-                    kk = m.indices.size
-                    R[o:o + kk, o:o + kk] = m.R
-                    o += kk
-                idx.flags.writeable = False     # immutable: the filter looks them up by identity
-                R.flags.writeable = False
-                st = (idx, R)
-            stacks[key] = st
-        if st is False:
-            for z, m in zip(zs, meas):
-                kf_update(z, m.indices, m.R)
-        else:
-            kf_update(np.concatenate(zs, axis=-1), st[0], st[1])
 
     def substeps(k, tk, V, tau_in):
         """Step 5 one plant step at a time: sensors due inside the period are fused at their plant step."""

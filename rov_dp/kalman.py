@@ -16,7 +16,10 @@ Update with one sensor's measurement z = H x + v, H = rows `indices` of I_12, v 
     S = H P H^T + R,  K = P H^T S^-1,  x <- x + (z - H x) K^T   (angle innovations wrapped with ssa)
     P <- (I - K H) P (I - K H)^T + K R K^T   (Joseph form, then symmetrised: stays symmetric positive definite)
 Each sensor is fused as it arrives with its own H and R (sequential updates; identical to one stacked update
-when the sensors' noises are independent).
+when the sensors' noises are independent). `fuse(t, meas, tau)` is what the offline loop and the ROS filter node
+both do at a delivery time t: predict from the filter's time to t, then `update_many(meas)` = ONE update with the
+simultaneous measurements stacked and a block-diagonal R (one update instead of five), or one after the other
+when two of them measure the same state.
 
 Cost: predict and update are each one numba kernel call (state and covariance together, no temporaries in
 Python); a sensor's validated (indices, R) are cached — by identity for the write-protected arrays that
@@ -256,6 +259,8 @@ class KalmanFilter:
         self._cache = {}
         self._sensors = {}
         self._sensors_by_id = {}
+        self._stacks = {}
+        self._stacks_by_id = {}
         self.reset(batch)
 
     @classmethod
@@ -285,6 +290,7 @@ class KalmanFilter:
             self.x[:] = x0
         self.P = self._P0.copy() if P0 is None else _as_cov(P0, 12, "P0 (initial covariance)")
         self.nis = np.zeros(self.batch)
+        self.t = None   # time of the estimate for `fuse` [s]; its first call sets it
 
     def discretize(self, dt: float):
         """(Ad, Bd, Qd) for a prediction over dt, cached per dt."""
@@ -371,19 +377,85 @@ class KalmanFilter:
         return np.ascontiguousarray(idx, dtype=np.intp), ang, np.ascontiguousarray(Rm)
 
     def update(self, z, indices, R) -> np.ndarray:
-        """Fuse one sensor: z (N, k) or (k,) measures states `indices` (k distinct ints) with covariance R
-        ((k, k) or (k,) variances). Returns x (N, 12); `.nis` holds each member's normalised innovation."""
+        """Fuse one sensor: z (N, k), or (k,) / (1, k) common to the batch, measures states `indices` (k distinct
+        ints) with covariance R ((k, k) or (k,) variances). Returns x (N, 12); `.nis` holds each member's
+        normalised innovation."""
         idx, ang, R = self._measurement(indices, R)
         k = idx.size
         z = np.asarray(z, dtype=float)
         if z.shape == (k,):
             z = z.reshape(1, k)
-        elif z.shape != (self.batch, k):
-            raise ValueError(f"KalmanFilter.update: z must have shape ({k},) or ({self.batch}, {k}) for indices "
-                             f"{idx.tolist()}, got {z.shape}")
+        elif z.shape != (self.batch, k) and z.shape != (1, k):
+            raise ValueError(f"KalmanFilter.update: z must have shape ({k},), (1, {k}) or ({self.batch}, {k}) for "
+                             f"indices {idx.tolist()}, got {z.shape}")
         x = np.empty((self.batch, 12))       # new arrays: callers may hold the previous x and P
         P = np.empty((12, 12))
         nis = np.empty(self.batch)
         _update_kernel(self.x, self.P, idx, ang, R, z, x, P, nis)
         self.x, self.P, self.nis = x, P, nis
         return x
+
+    def update_many(self, meas) -> np.ndarray:
+        """Fuse measurements taken at the same time: `meas` a sequence of objects with .z, .indices, .R as in
+        `update` (rov_sim.sensors.Measurement). One stacked update with a block-diagonal R (independent sensor
+        noises: equal to fusing them one after the other, module docstring), or one `update` per measurement
+        when two of them cover the same state. Returns x (N, 12)."""
+        if len(meas) == 1:
+            m = meas[0]
+            return self.update(m.z, m.indices, m.R)
+        if not meas:
+            return self.x
+        st = self._stack(meas)
+        if st is None:
+            for m in meas:
+                self.update(m.z, m.indices, m.R)
+            return self.x
+        return self.update(np.concatenate([m.z for m in meas], axis=-1), st[0], st[1])
+
+    def fuse(self, t: float, meas, tau) -> np.ndarray:
+        """A delivery at time t [s]: predict from the filter's time to t with the wrench tau held (the first call
+        only sets the time; never backwards), then `update_many(meas)`. Returns x (N, 12)."""
+        if self.t is None:
+            self.t = t
+        if t > self.t:
+            self.predict(tau, t - self.t)
+            self.t = t
+        return self.update_many(meas) if meas else self.x
+
+    def _stack(self, meas):
+        """(indices, R) of simultaneous measurements stacked, R block-diagonal, both write-protected (so `update`
+        finds them by identity); None when two of them cover the same state. Cached per set of sensors: by
+        identity when every indices / R is write-protected (rov_sim.sensors': they cannot change), else by
+        content. An identity entry keeps its arrays alive, so their ids stay unique."""
+        key = tuple([(id(m.indices), id(m.R)) for m in meas])
+        hit = self._stacks_by_id.get(key)
+        if hit is not None:
+            return hit[1]
+        frozen = all(isinstance(m.indices, np.ndarray) and isinstance(m.R, np.ndarray)
+                     and not m.indices.flags.writeable and not m.R.flags.writeable for m in meas)
+        ckey = tuple((tuple(np.ravel(m.indices).tolist()), np.asarray(m.R, dtype=float).tobytes(), np.shape(m.R))
+                     for m in meas)
+        if ckey in self._stacks:
+            st = self._stacks[ckey]
+        else:
+            idx = np.concatenate([np.asarray(m.indices, dtype=np.intp).reshape(-1) for m in meas])
+            if np.unique(idx).size != idx.size:
+                st = None
+            else:
+                R = np.zeros((idx.size, idx.size))
+                o = 0
+                for m in meas:
+                    kk = np.size(m.indices)
+                    R[o:o + kk, o:o + kk] = m.R if np.ndim(m.R) == 2 else np.diag(m.R)
+                    o += kk
+                idx.flags.writeable = False
+                R.flags.writeable = False
+                st = (idx, R)
+            if len(self._stacks) > 64:
+                self._stacks.clear()
+            self._stacks[ckey] = st
+        if frozen:
+            if len(self._stacks_by_id) > 64:
+                self._stacks_by_id.clear()
+            self._stacks_by_id[key] = ([(m.indices, m.R) for m in meas], st)
+        return st

@@ -4,11 +4,12 @@ Subscribes the instruments (sensors/imu, depth, dvl, position), sensors/sync and
 allocated commands ask for: the filter's model input, as in rov_dp.closed_loop); publishes odometry/filtered
 (eta in map_ned, nu in base_link_frd, the covariance's eta and nu blocks) at every control step.
 
-For each sensors/sync at delivery time t (closed_loop steps 2 and 5): predict from the filter's time to t with
-the achieved wrench of the last control step before t (zero before the first), then one update with all the
-measurements delivered at t stacked in rov_sim.sensors order with a block-diagonal R (one after the other if two
-of them measure the same state). lockstep: a sync waits until its listed messages and that wrench are in, so
-the arrival order never matters. realtime: it fuses what has arrived, with the latest wrench.
+For each sensors/sync at delivery time t (closed_loop steps 2 and 5), KalmanFilter.fuse as the offline loop:
+predict from the filter's time to t with the achieved wrench of the last control step before t (zero before the
+first), then one update with all the measurements delivered at t stacked in rov_sim.sensors order with a
+block-diagonal R (one after the other if two of them measure the same state). lockstep: a sync waits until its
+listed messages and that wrench are in, so the arrival order never matters. realtime: it fuses what has arrived,
+with the latest wrench.
 """
 from __future__ import annotations
 
@@ -62,13 +63,16 @@ class KalmanNode(nc.RovNode):
         self.sub("sensors/sync", p["mode"], self.on_sync)
         self.sub("wrench/achieved", p["mode"], self.on_wrench)
         self.buf, self.syncs, self.taus = {}, [], {}
-        self.t_kf, self.tau_key, self.latest_tau = None, None, np.zeros(6)
+        self.tau_key, self.latest_tau = None, np.zeros(6)
 
     def on_instrument(self, topic, msg):
         meas = self.guard.check(topic, msg)   # the message's measurements, decoded by the guard's check
         if meas is None:
             return   # rejected: never buffered, so never fused
-        self.buf[(rio.instrument_topic(topic), rio.stamp_to_ns(msg.header.stamp))] = meas
+        from rov_sim.sensors import Measurement
+        ns = rio.stamp_to_ns(msg.header.stamp)
+        self.buf[(rio.instrument_topic(topic), ns)] = [Measurement(name, idx, ns / 1e9, z.reshape(1, -1), R, angle)
+                                                      for name, idx, z, R, angle in meas]
         self.process()
 
     def on_sync(self, msg):
@@ -97,7 +101,7 @@ class KalmanNode(nc.RovNode):
             meas = []
             for e in entries:
                 meas += self.buf.pop(e, ())
-            self.fuse(t_ns, meas, tau)
+            self.kf.fuse(t_ns / 1e9, meas, tau)
             if control:
                 x = self.kf.x[0]
                 self.out.publish(rio.odometry_msg(t_ns, x[:6], x[6:], self.kf.P, plain=True))
@@ -106,26 +110,6 @@ class KalmanNode(nc.RovNode):
                 if self.buf:  # real time: samples whose sync was lost are dropped after 10 s
                     self.buf = {k: v for k, v in self.buf.items() if k[1] > t_ns - 10_000_000_000}
 
-    def fuse(self, t_ns, meas, tau):
-        t = t_ns / 1e9
-        if self.t_kf is None:
-            self.t_kf = t
-        if t > self.t_kf:
-            self.kf.predict(tau, t - self.t_kf)
-            self.t_kf = t
-        if not meas:
-            return
-        idx = np.concatenate([m[1] for m in meas])
-        if np.unique(idx).size != idx.size:   # two sensors of one state: one after the other
-            for _, i, z, R, _ in meas:
-                self.kf.update(z, i, R)
-            return
-        R = np.zeros((idx.size, idx.size))
-        o = 0
-        for m in meas:
-            R[o:o + m[1].size, o:o + m[1].size] = m[3]
-            o += m[1].size
-        self.kf.update(np.concatenate([m[2] for m in meas]), idx, R)
 
 
 PARAMS_KF = ("process_noise", "process_noise_scale", "noise_model", "prediction_period", "initial_covariance")

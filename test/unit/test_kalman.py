@@ -1,5 +1,6 @@
 """Kalman filter on the linear model: consistency (NEES) with known noise, sequential = stacked fusion, exact
-noise discretisation, symmetric positive definite covariance, yaw wrapping, parameter file, bad input."""
+noise discretisation, symmetric positive definite covariance, yaw wrapping, parameter file, bad input; the
+simultaneous-sample fusion both the offline loop and the filter node use (update_many, fuse)."""
 import numpy as np
 import pytest
 from scipy.stats import chi2
@@ -72,6 +73,92 @@ def test_sequential_fusion_equals_stacked_update(AB):
     b.update(np.hstack([z1, z2]), [0, 1, 6, 7, 8], np.diag([1e-3, 2e-3, 1e-4, 1e-4, 3e-4]))
     np.testing.assert_allclose(a.x, b.x, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(a.P, b.P, rtol=1e-8, atol=1e-14)
+
+
+def _frozen(a, dtype=float):
+    a = np.array(a, dtype=dtype)
+    a.flags.writeable = False
+    return a
+
+
+def _meas(z, indices, R, frozen=True):
+    """A rov_sim.sensors.Measurement-like sample (update_many reads .z, .indices, .R)."""
+    from rov_sim.sensors import Measurement
+    wrap = _frozen if frozen else np.array
+    return Measurement("s", wrap(indices, np.intp), 0.0, np.asarray(z, dtype=float), wrap(np.diag(R)))
+
+
+@pytest.mark.parametrize("frozen", [True, False])
+def test_update_many_is_one_stacked_update_bit_for_bit(AB, frozen):
+    """Simultaneous samples: one update with the stacked indices and block-diagonal R, bit for bit, the same on the
+    cached second call (by identity for write-protected arrays, by content otherwise); z (1, k) common to a batch."""
+    A, B = AB
+    rng = np.random.default_rng(5)
+    for z_rows in (4, 1):
+        a = KalmanFilter(A, B, Ts, batch=4)
+        b = KalmanFilter(A, B, Ts, batch=4)
+        meas = [_meas(rng.normal(size=(z_rows, 2)), [0, 1], [1e-3, 2e-3], frozen),
+                _meas(rng.normal(size=(z_rows, 3)), [6, 7, 8], [1e-4, 1e-4, 3e-4], frozen),
+                _meas(rng.normal(size=(z_rows, 1)), [2], [4e-5], frozen)]
+        R = np.diag([1e-3, 2e-3, 1e-4, 1e-4, 3e-4, 4e-5])
+        for _ in range(2):
+            for f in (a, b):
+                f.predict(np.ones(6), Ts)
+            a.update_many(meas)
+            b.update(np.hstack([m.z for m in meas]), [0, 1, 6, 7, 8, 2], R)
+            assert np.array_equal(a.x, b.x) and np.array_equal(a.P, b.P) and np.array_equal(a.nis, b.nis)
+
+
+def test_update_many_fuses_overlapping_samples_one_after_the_other(AB):
+    A, B = AB
+    a = KalmanFilter(A, B, Ts, batch=2)
+    b = KalmanFilter(A, B, Ts, batch=2)
+    meas = [_meas([[0.1, 0.2], [0.3, 0.4]], [0, 1], [1e-3, 1e-3]), _meas([[0.5], [0.6]], [1], [2e-3])]
+    for _ in range(2):
+        a.update_many(meas)
+        for m in meas:
+            b.update(m.z, m.indices, m.R)
+        assert np.array_equal(a.x, b.x) and np.array_equal(a.P, b.P)
+    one = KalmanFilter(A, B, Ts, batch=2)
+    ref = KalmanFilter(A, B, Ts, batch=2)
+    one.update_many(meas[:1])
+    ref.update(meas[0].z, meas[0].indices, meas[0].R)
+    assert np.array_equal(one.x, ref.x) and np.array_equal(one.P, ref.P)
+    assert one.update_many([]) is one.x
+
+
+def test_update_many_sees_a_changed_writable_R(AB):
+    """Writable arrays are cached by content: an R changed in place is not served from the cache."""
+    A, B = AB
+    meas = [_meas([[0.1, 0.2]], [0, 1], [1e-3, 1e-3], frozen=False), _meas([[0.5]], [2], [2e-3], frozen=False)]
+    a = KalmanFilter(A, B, Ts)
+    a.update_many(meas)
+    meas[1].R[0, 0] = 5e-3
+    a.reset()
+    a.update_many(meas)
+    b = KalmanFilter(A, B, Ts)
+    b.update([0.1, 0.2, 0.5], [0, 1, 2], [1e-3, 1e-3, 5e-3])
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.P, b.P)
+
+
+def test_fuse_predicts_from_the_filter_time_then_updates(AB):
+    """The first fuse only sets the time; later ones predict over t - t_prev with tau, never backwards."""
+    A, B = AB
+    tau = np.array([3.0, 1.0, -2.0, 0.1, 0.0, 0.2])
+    meas = [_meas([[0.1, 0.2]], [0, 1], [1e-3, 1e-3]), _meas([[0.5]], [2], [2e-3])]
+    a = KalmanFilter(A, B, Ts)
+    b = KalmanFilter(A, B, Ts)
+    assert a.t is None
+    a.fuse(0.5, meas, tau)
+    b.update_many(meas)
+    a.fuse(0.75, [], tau)
+    b.predict(tau, 0.75 - 0.5)
+    a.fuse(0.7, meas, tau)          # late: fused at the filter's time, no prediction backwards
+    b.update_many(meas)
+    assert a.t == 0.75
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.P, b.P)
+    a.reset()
+    assert a.t is None
 
 
 def test_two_half_predictions_equal_one(AB):
