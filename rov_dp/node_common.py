@@ -480,26 +480,17 @@ def main_for(factory: Callable[[], RovNode], args=None) -> None:
     sys.exit(code)
 
 
-# --- the run's time grid (the same rules as rov_dp.closed_loop.build) -----------------------------------------------
-@dataclass(frozen=True)
-class Grid:
-    Ts: float      # control period [s]
-    dt: float      # plant step [s]
-    n_sub: int     # plant steps per control period
-    K: int         # control steps in the run (0 = run until stopped)
-
-
-def grid(scenario, control_period: float = 0.0, duration: float = 0.0) -> Grid:
-    """Ts = control_period (0: the scenario's), dt = Ts / max(1, round(Ts / scenario.dt)), K = duration / Ts
-    (0: the scenario's duration; negative: unbounded)."""
+# --- the run's time grid (rov_dp.timegrid: the offline loop's rules and floats) ------------------------------------
+def grid(scenario, control_period: float = 0.0, duration: float = 0.0):
+    """rov_dp.timegrid.Grid of a node's run: Ts = control_period (0: the scenario's), the plant step from the
+    scenario's dt, K = duration / Ts (0: the scenario's duration; negative: unbounded, K = 0)."""
+    from rov_dp.timegrid import make_grid
     Ts = float(control_period) if control_period > 0 else float(scenario.control_period)
-    n_sub = max(1, int(round(Ts / scenario.dt)))
-    dt = Ts / n_sub
     dur = float(scenario.duration) if duration == 0 else float(duration)
-    K = 0 if dur < 0 else int(round(dur / Ts))
-    if dur > 0 and (K < 1 or abs(K * Ts - dur) > 1e-9 * max(1.0, dur)):
-        raise StartupError(f"duration {dur} s must be a positive integer number of control periods ({Ts} s)")
-    return Grid(Ts, dt, n_sub, K)
+    try:
+        return make_grid(Ts, scenario.dt, dur if dur > 0 else None)
+    except ValueError as e:
+        raise StartupError(str(e)) from None
 
 
 def load_scenario_param(name: str):

@@ -247,3 +247,37 @@ def test_cli_simulate(capsys):
     assert "no such file" in capsys.readouterr().err
     assert main(["frobnicate"]) == 2
     assert main(["simulate", "--controller", "lqr"]) == 2
+
+
+# --- the time grid (rov_dp.timegrid), shared with the nodes ------------------------------------------------------
+def test_time_grid_rules_and_the_nodes_grid():
+    from rov_dp import node_common as nc
+    from rov_dp.timegrid import Grid, make_grid
+    from rov_sim.scenario import load_scenario
+    sc = load_scenario("scenario_paper.yaml")
+    g = make_grid(0.1, 0.01, 60.0)
+    assert g == Grid(0.1, 0.1 / 10, 10, 600)
+    assert make_grid(0.005, 0.01) == Grid(0.005, 0.005, 1, 0)          # Ts not a multiple of dt: dt = Ts
+    assert make_grid(0.1, 0.01, plant_dt=0.02).n_sub == 5
+    with pytest.raises(ValueError, match="integer multiple"):
+        make_grid(0.1, 0.01, plant_dt=0.03)
+    with pytest.raises(ValueError, match="positive integer number of control periods"):
+        make_grid(0.1, 0.01, 60.05)
+    # the frame time: k Ts + j dt in that order (the offline loop's t_k + j dt), not (k n_sub + j) dt
+    for k, j in ((0, 0), (3, 7), (599, 9), (123, 0)):
+        assert g.t(k, j) == (k * 0.1) + j * (0.1 / 10)
+    assert g.t(3, 7) != (3 * 10 + 7) * g.dt                             # the two differ in the last bit here
+    assert nc.grid(sc) == make_grid(sc.control_period, sc.dt, sc.duration)
+    assert nc.grid(sc, 0.005, -1.0) == Grid(0.005, 0.005, 1, 0)
+    with pytest.raises(nc.StartupError, match="control periods"):
+        nc.grid(sc, 0.1, 0.25)
+
+
+def test_sensors_on_control_grid():
+    from rov_dp.timegrid import sensors_on_control_grid
+    from rov_sim.sensors import load_profile
+    assert sensors_on_control_grid(load_profile("default"), 10, 0.01)
+    assert not sensors_on_control_grid(load_profile("realistic"), 10, 0.01)
+    assert not sensors_on_control_grid({"a": {"rate": 20.0, "delay": 0.0}}, 10, 0.01)   # samples between steps
+    assert sensors_on_control_grid({"a": {"rate": 5.0, "delay": 0.2}}, 10, 0.01)      # delay of whole periods
+    assert not sensors_on_control_grid({"a": {"rate": 5.0, "delay": 0.05}}, 10, 0.01)
