@@ -87,6 +87,16 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_LOG_DIR="$out/logs/ros" ROV_DP_PARAMS_DIR="$out/params" PYTHONUNBUFFERED=1 RCUTILS_COLORIZED_OUTPUT=0
 export ROV_DP_EXIT_WITH_PARENT=1   # nodes stop by themselves if this script is killed outright (no orphans)
 unset RMW_IMPLEMENTATION
+# --- preload server: the node processes fork from one warmed-up Python process (rov_dp.preload) -----------------
+# (started first: its warm-up overlaps the set-up below; it ends by itself if this script exits)
+preload_pid="" preload_dir=""
+procs=0; for n in "${node_list[@]}"; do in_container "$n" || procs=$((procs + 1)); done; [[ -n "$compose" ]] && procs=$((procs + 1))
+if (( preload && procs > 1 )); then
+  preload_dir="$(mktemp -d "${TMPDIR:-/tmp}/rov_dp_preload.XXXXXX")"
+  ros2 run rov_dp preload --socket "$preload_dir/sock" > "$out/logs/preload.log" 2>&1 &
+  preload_pid=$!
+  trap 'rm -rf "$preload_dir"' EXIT
+fi
 # One light Python call (no numba/scipy: it is on the start-up path): a domain nobody on this machine uses (random
 # in 1..101, discovery ports free, claimed for this script: rov_dp.domains), the control period and the seed.
 # The nodes validate the scenario fully and refuse a bad one with the reason (see logs/).
@@ -188,21 +198,11 @@ start_container() {
   ros2 run rov_dp container "${cargs[@]}" > "$out/logs/container.log" 2>&1 &
   PID[container]=$!
 }
-# --- preload server: the processes below fork from one warmed-up Python process (rov_dp.preload) --------------
-preload_pid="" preload_dir=""
-procs=0; for n in "${node_list[@]}"; do in_container "$n" || procs=$((procs + 1)); done; [[ -n "$compose" ]] && procs=$((procs + 1))
-if (( preload && procs > 1 )); then
-  preload_dir="$(mktemp -d "${TMPDIR:-/tmp}/rov_dp_preload.XXXXXX")"
-  ros2 run rov_dp preload --socket "$preload_dir/sock" > "$out/logs/preload.log" 2>&1 &
-  preload_pid=$!
-  for _ in $(seq 250); do [[ -S "$preload_dir/sock" ]] && break; kill -0 "$preload_pid" 2>/dev/null || break; sleep 0.02; done
-  if [[ -S "$preload_dir/sock" ]]; then export ROV_DP_PRELOAD="$preload_dir/sock"; else echo "run.sh: no preload server (see $out/logs/preload.log); starting each node afresh" >&2; fi
-fi
 stop_preload() {
   [[ -z "$preload_pid" ]] && return 0
-  kill -TERM -- "-$preload_pid" 2>/dev/null
+  kill -TERM "$preload_pid" 2>/dev/null   # one process (its children are the nodes, in their launchers' groups)
   for _ in $(seq 100); do kill -0 "$preload_pid" 2>/dev/null || break; sleep 0.05; done
-  kill -KILL -- "-$preload_pid" 2>/dev/null; wait "$preload_pid" 2>/dev/null
+  kill -KILL "$preload_pid" 2>/dev/null; wait "$preload_pid" 2>/dev/null
   rm -rf "$preload_dir"; preload_pid=""
 }
 if [[ -n "${ROV_DP_EXIT_WITH_PARENT:-}" ]]; then   # set by our caller: end the run when the caller dies
@@ -211,6 +211,11 @@ if [[ -n "${ROV_DP_EXIT_WITH_PARENT:-}" ]]; then   # set by our caller: end the 
     kill -TERM $$ 2>/dev/null ) &
   parent_watch=$!
   disown "$parent_watch"   # no job-control notice when the teardown kills it
+fi
+if [[ -n "$preload_pid" ]]; then   # the server binds its socket before its warm-up: a short wait
+  for _ in $(seq 250); do [[ -S "$preload_dir/sock" ]] && break; kill -0 "$preload_pid" 2>/dev/null || break; sleep 0.02; done
+  if [[ -S "$preload_dir/sock" ]]; then export ROV_DP_PRELOAD="$preload_dir/sock"
+  else echo "run.sh: no preload server (see $out/logs/preload.log); starting each node afresh" >&2; fi
 fi
 [[ ",$nodes," == *",recorder,"* ]] && start recorder
 for n in sensors kalman controller allocator scenario; do [[ ",$nodes," == *",$n,"* ]] && start "$n"; done
