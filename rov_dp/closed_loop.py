@@ -52,6 +52,7 @@ from rov_sim.scenario import Scenario, load_scenario
 
 from .allocation import ThrusterAllocator
 from .params import load_ros_params
+from .timegrid import Grid, control_steps, plant_substeps, sensors_on_control_grid
 
 __all__ = ["simulate", "build", "stability_report", "format_stability", "summary", "CONTROLLERS", "DOF_NAMES"]
 
@@ -128,12 +129,7 @@ def build(scenario=None, controller: str = "l1", batch: int = 1, overrides=None,
         raise ValueError(f"control period must be > 0, got {Ts!r}")
     params["control_period"] = Ts
     params["pid.control_period"] = Ts
-    if plant_dt is None:
-        n_sub = max(1, int(round(Ts / sc.dt)))
-    else:
-        n_sub = int(round(Ts / float(plant_dt)))
-        if n_sub < 1 or abs(n_sub * float(plant_dt) - Ts) > 1e-9:
-            raise ValueError(f"control period {Ts} s must be an integer multiple of the plant step {plant_dt} s")
+    n_sub = plant_substeps(Ts, sc.dt, plant_dt)
     dt = Ts / n_sub
     vp = vehicle if vehicle is not None else load_vehicle()
     src = f"{controller_params} (+ overrides)" if isinstance(controller_params, str) else "controller parameters"
@@ -159,20 +155,13 @@ def build(scenario=None, controller: str = "l1", batch: int = 1, overrides=None,
 
 def _constant_between_control_steps(current, faults, sensors, n_sub: int, dt: float) -> bool:
     """True if no input of the plant or the filter changes strictly inside a control period: a constant current,
-    no fault events, and every sensor without delay and sampled on the control grid only (its sample spacing
-    1 / (rate dt) plant steps an integer multiple of n_sub; rov_sim.sensors schedules sample j at plant step
-    ceil(j / (rate dt)))."""
+    no fault events, and every sensor without delay and sampled on the control grid only
+    (timegrid.sensors_on_control_grid)."""
     from rov_sim.currents import ConstantCurrent
     if not isinstance(current, ConstantCurrent) or not faults.empty:
         return False
-    for spec in getattr(sensors, "spec", {}).values():
-        if spec.get("delay", 0.0) != 0.0:
-            return False
-        steps = 1.0 / (float(spec["rate"]) * dt)
-        m = steps / n_sub
-        if abs(steps - round(steps)) > 1e-9 or abs(m - round(m)) > 1e-9 or round(m) < 1:
-            return False
-    return True
+    spec = getattr(sensors, "spec", {})
+    return all(s.get("delay", 0.0) == 0.0 for s in spec.values()) and sensors_on_control_grid(spec, n_sub, dt)
 
 
 def _world(setup: Setup, N: int, seed: int, common_noise: bool):
@@ -270,9 +259,8 @@ def simulate(scenario=None, controller: str = "l1", duration=None, seed=None, ba
     kind, Ts, dt, n_sub = setup.controller_type, setup.Ts, setup.dt, setup.n_sub
     N = ctrl.batch
     duration = float(sc.duration if duration is None else duration)
-    K = int(round(duration / Ts))
-    if K < 1 or abs(K * Ts - duration) > 1e-9 * max(1.0, duration):
-        raise ValueError(f"duration {duration} s must be a positive integer number of control periods ({Ts} s)")
+    grid = Grid(Ts, dt, n_sub, control_steps(duration, Ts))
+    K, t_at = grid.K, grid.t   # t_at(k, j): the frame time the nodes use too (timegrid)
     seed = int(sc.seed if seed is None else seed)
     if seed < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
@@ -330,12 +318,12 @@ def simulate(scenario=None, controller: str = "l1", duration=None, seed=None, ba
     thr_acc = np.zeros((N, nt))
     ok_buf = np.ones(N, dtype=bool)
 
-    def substeps(k, tk, V, tau_in):
+    def substeps(k, V, tau_in):
         """Step 5 one plant step at a time: sensors due inside the period are fused at their plant step."""
         ok_buf[:] = True
         thr_acc[:] = 0.0
         for j in range(n_sub):
-            t = tk + j * dt
+            t = t_at(k, j)
             if j:
                 meas = sens_step(t, plant.x)
                 if meas:
@@ -358,7 +346,7 @@ def simulate(scenario=None, controller: str = "l1", duration=None, seed=None, ba
     one_call = fast and n_sub > 1 and _constant_between_control_steps(current, faults, sensors, n_sub, dt)
     wall0 = time.perf_counter()
     for k in range(K):
-        tk = k * Ts
+        tk = t_at(k)
         x = plant.x
         # 1-2: sensors and filter at t_k
         fuse(tk, sens_step(tk, x), tau_applied)
@@ -410,7 +398,7 @@ def simulate(scenario=None, controller: str = "l1", duration=None, seed=None, ba
                 r_thr[k] = plant.thrust
             ok_step = plant.ok
         else:
-            ok_step = substeps(k, tk, V, tau_applied)
+            ok_step = substeps(k, V, tau_applied)
         # divergence: once per period; a member that went bad is frozen at x(t_k), thrusters idle
         xn = plant.x
         nbad = _count_bad(xn, ok_step, MAX_POSITION, MAX_SPEED, MAX_RATE)

@@ -34,16 +34,6 @@ PARAMS = [
 ]
 
 
-def substeps_needed(profile: dict, n_sub: int, dt: float) -> bool:
-    """True if a sensor of the profile samples (or delays) off the control grid, so it needs the truth at every
-    plant step; rov_sim.sensors schedules sample j at plant step ceil(j / (rate dt))."""
-    for spec in profile.values():
-        steps = 1.0 / (spec["rate"] * dt)
-        if abs(steps / n_sub - round(steps / n_sub)) > 1e-9 or round(spec["delay"] / dt) % n_sub:
-            return True
-    return False
-
-
 class PlantNode(nc.RovNode):
     def __init__(self, **kw):
         super().__init__("plant", **kw)
@@ -51,6 +41,7 @@ class PlantNode(nc.RovNode):
         from rov_sim.faults import FaultSchedule
         from rov_sim.params import load_vehicle
         from rov_sim.plant import Plant
+        from rov_dp.timegrid import sensors_on_control_grid
         from rov_sim.sensors import load_profile
 
         p = self.p = nc.declare(self, PARAMS)
@@ -67,7 +58,8 @@ class PlantNode(nc.RovNode):
         # as closed_loop._world: common random numbers (batch of one: the same draws either way)
         self.current = make_current(sc.current, batch=1, seed=seed, dt=self.g.dt, common=True)
         self.faults = FaultSchedule(sc.events, n_thrusters=self.plant.n_thrusters, seed=seed, common_noise=True)
-        self.substeps = substeps_needed(load_profile(sc.sensor_profile), self.g.n_sub, self.g.dt)
+        # a sensor sampling (or delayed) off the control grid needs the truth at every plant step
+        self.substeps = not sensors_on_control_grid(load_profile(sc.sensor_profile), self.g.n_sub, self.g.dt)
         m = p["mode"]
         self.pubs = {t: self.pub(t, m) for t in ("/clock", "odometry/truth", "current/truth", "thrusters/state")}
         from rov_dp.guard import Guard
@@ -110,11 +102,8 @@ class PlantNode(nc.RovNode):
         return any(t.startswith(prefix) for t, _ in ends)
 
     # --- publishing ---------------------------------------------------------------------------------------------
-    def t_of(self, k, j=0):
-        return k * self.g.Ts + j * self.g.dt   # the offline loop's t_k + j dt, same floats
-
     def publish_state(self, k, j):
-        t = self.t_of(k, j)
+        t = self.g.t(k, j)
         x = self.plant.x[0]
         if j == 0:
             self.sent[rio.to_ns(t)] = time.monotonic_ns()   # the loop latency is measured from here
@@ -127,14 +116,14 @@ class PlantNode(nc.RovNode):
             self.pubs["current/truth"].publish(rio.current_msg(t, np.asarray(vc).reshape(-1), plain=True))
 
     def plant_step(self, k, j, V):
-        t = self.t_of(k, j)
+        t = self.g.t(k, j)
         if j and self.substeps:
             self.publish_state(k, j)
         vc = self.faults.current(t, self.current.velocity(t))
         self.plant.step(V, vc, **self.faults.plant_kwargs(t))
         self.thr += self.plant.thrust[0]
         if j == self.g.n_sub - 1:
-            self.pubs["thrusters/state"].publish(rio.thrusters_msg(self.t_of(k), self.thr / self.g.n_sub, plain=True))
+            self.pubs["thrusters/state"].publish(rio.thrusters_msg(self.g.t(k), self.thr / self.g.n_sub, plain=True))
             self.thr[:] = 0.0
 
     # --- lockstep -----------------------------------------------------------------------------------------------
@@ -149,14 +138,14 @@ class PlantNode(nc.RovNode):
         if self.p["mode"] == "realtime":
             self.V, self.cmd_ns = V, ns
             return
-        if ns != rio.to_ns(self.t_of(self.k)):
+        if ns != rio.to_ns(self.g.t(self.k)):
             self.get_logger().warn(f"thrusters/command stamped {ns} ns while waiting for step {self.k}: ignored")
             return
         for j in range(self.g.n_sub):
             self.plant_step(self.k, j, V)
         self.k += 1
         if self.g.K and self.k >= self.g.K:
-            self.report(self.t_of(self.k))
+            self.report(self.g.t(self.k))
             self.finish(0)
         else:
             self.publish_state(self.k, 0)
@@ -181,7 +170,7 @@ class PlantNode(nc.RovNode):
             k, j = divmod(self.steps, self.g.n_sub)
             if j == 0:
                 self.publish_state(k, 0)
-            t_ns = rio.to_ns(self.t_of(k, j))
+            t_ns = rio.to_ns(self.g.t(k, j))
             stale = self.cmd_ns is None or t_ns - self.cmd_ns > self.p["command_timeout"] * 1e9
             if stale != self.stale and self.cmd_ns is not None:
                 what = (f"at t = {t_ns / 1e9:.2f} s (last stamped {self.cmd_ns / 1e9:.2f} s, "

@@ -61,7 +61,7 @@ class SensorsNode(nc.RovNode):
             self.get_logger().error(f"odometry/truth refused: {e}")
             return
         self.last_ns = ns
-        t = k * self.g.Ts + j * self.g.dt   # the offline loop's float time of this plant step
+        t = self.g.t(k, j)   # the offline loop's float time of this plant step
         pairs = rio.measurements_to_msgs(ns, self.suite.step(t, x[None]), self.rho, self.grav, plain=True)
         if j and not pairs:
             return
