@@ -281,3 +281,10 @@ def test_sensors_on_control_grid():
     assert not sensors_on_control_grid({"a": {"rate": 20.0, "delay": 0.0}}, 10, 0.01)   # samples between steps
     assert sensors_on_control_grid({"a": {"rate": 5.0, "delay": 0.2}}, 10, 0.01)      # delay of whole periods
     assert not sensors_on_control_grid({"a": {"rate": 5.0, "delay": 0.05}}, 10, 0.01)
+
+
+def test_the_offline_loop_and_the_nodes_share_the_grid(l1_setup):
+    from rov_dp import node_common as nc
+    for setup in (l1_setup, build(controller="pid")):
+        g = nc.grid(setup.scenario, setup.Ts)
+        assert (g.Ts, g.dt, g.n_sub) == (setup.Ts, setup.dt, setup.n_sub)
