@@ -1,5 +1,6 @@
-"""Shared fixtures: the shipped vehicle (loaded once per session) and `graph`, the DDS harness of the node,
-system and reliability tests (test/node/dds_harness.py: node processes on a fresh domain, probes, teardown).
+"""Shared fixtures: the shipped vehicle (loaded once per session), `graph`, the DDS harness of the node,
+system and reliability tests (test/node/dds_harness.py: node processes on a fresh domain, probes, teardown), and
+`alone`, one such graph per node of a test module.
 
 pytest loads this conftest before any test module below it, also when one folder runs alone, so the harness's
 folder goes on sys.path here, once, for every test that imports dds_harness."""
@@ -32,3 +33,23 @@ def graph(tmp_path):
         yield g
     finally:
         g.close()
+
+
+@pytest.fixture(scope="module")
+def alone(request, tmp_path_factory):
+    """{name: Graph} with each node of the test module's ALONE table ({name: (executable, parameters)}) started
+    alone (its own process, its own ROS_DOMAIN_ID); all start at once so their start-up costs overlap. A recorder
+    writes its bag into its own folder."""
+    base = tmp_path_factory.mktemp(request.module.__name__)
+    graphs = {}
+    try:
+        for name, (exe, params) in request.module.ALONE.items():
+            g = Graph(base / name)
+            if exe == "recorder":
+                params = {**params, "output": str(base / name / "bag")}
+            g.start(exe, params)
+            graphs[name] = g
+        yield graphs
+    finally:
+        for g in graphs.values():
+            g.close()

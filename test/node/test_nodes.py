@@ -4,17 +4,15 @@ fixture) so their start-up costs overlap."""
 import threading
 
 import numpy as np
-import pytest
 from rcl_interfaces.msg import Parameter as ParamMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 
-from dds_harness import Graph
 from rov_dp import ros_io as rio
 from rov_dp.params import load_ros_params
 from rov_sim.params import load_vehicle
 
-NODES = {   # test name -> (executable, parameters)
+ALONE = {   # test name -> (executable, parameters): the nodes of the `alone` fixture (test/conftest.py)
     "sensors": ("sensors", {"seed": 5}),
     "kalman": ("kalman", {}),
     "controller": ("controller", {}),
@@ -24,23 +22,6 @@ NODES = {   # test name -> (executable, parameters)
     "recorder": ("recorder", {}),
     "recorder_sqlite": ("recorder", {"storage": "sqlite3"}),
 }
-
-
-@pytest.fixture(scope="module")
-def alone(tmp_path_factory):
-    base = tmp_path_factory.mktemp("alone")
-    graphs = {}
-    try:
-        for name, (exe, params) in NODES.items():
-            g = Graph(base / name)
-            if exe == "recorder":
-                params = {**params, "output": str(base / name / "bag")}
-            g.start(exe, params)
-            graphs[name] = g
-        yield graphs
-    finally:
-        for g in graphs.values():
-            g.close()
 
 
 def _ns(t):

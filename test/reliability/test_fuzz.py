@@ -9,10 +9,8 @@ import collections
 import random
 
 import numpy as np
-import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from dds_harness import Graph
 from rov_dp import ros_io as rio
 from rov_dp.guard import DIAGNOSTICS_QOS
 
@@ -167,19 +165,7 @@ def malformed(topic, rng, stamps=True, ns=NS0, stale=(5.01, 90.0), ahead=(0.51, 
 
 
 # --- the graph -----------------------------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def alone(tmp_path_factory):
-    base = tmp_path_factory.mktemp("fuzz")
-    graphs = {}
-    try:
-        for name in SUBS:
-            g = Graph(base / name)
-            g.start(name)
-            graphs[name] = g
-        yield graphs
-    finally:
-        for g in graphs.values():
-            g.close()
+ALONE = {node: (node, {}) for node in SUBS}   # the `alone` fixture (test/conftest.py): each fuzzed node alone
 
 
 def _diag_counts(msgs, node, topic):
