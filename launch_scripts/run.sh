@@ -179,7 +179,7 @@ teardown() {
   fi
   for n in "${!PID[@]}"; do kill -KILL -- "-${PID[$n]}" 2>/dev/null; done   # no orphans, whatever happened
   stop_preload
-  [[ -n "${parent_watch:-}" ]] && kill -KILL "$parent_watch" 2>/dev/null
+  [[ -n "${parent_watch:-}" ]] && kill -KILL -- "-$parent_watch" 2>/dev/null   # its group: the subshell and its sleep
   return 0
 }
 interrupted=0

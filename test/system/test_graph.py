@@ -71,7 +71,11 @@ def no_processes_left(run_dir):
         except OSError:
             continue
         if f"ROV_DP_PARAMS_DIR={run_dir}/params".encode() in env:
-            left.append(pid)
+            try:
+                cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            except OSError:
+                cmd = "?"
+            left.append(f"{pid} {cmd}")   # say which, when the assertion fails
     return left
 
 
