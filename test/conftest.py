@@ -3,13 +3,17 @@ system and reliability tests (test/node/dds_harness.py: node processes on a fres
 `alone`, one such graph per node of a test module.
 
 pytest loads this conftest before any test module below it, also when one folder runs alone, so the harness's
-folder goes on sys.path here, once, for every test that imports dds_harness."""
+folder goes on sys.path here, once, for every test that imports dds_harness. Every process a test starts
+(node, run.sh) ends by itself when the test process dies (ROV_DP_EXIT_WITH_PARENT): a killed pytest leaves no
+graph running."""
+import os
 import sys
 from pathlib import Path
 
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "node"))
+os.environ.setdefault("ROV_DP_EXIT_WITH_PARENT", "1")
 
 from dds_harness import Graph  # noqa: E402
 from rov_sim.params import load_vehicle  # noqa: E402
