@@ -148,22 +148,22 @@ class Guard:
         return V, r
 
     def _wrench(self, msg):
-        w = msg.wrench
-        tau = [w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z]
+        tau = rio.wrench_values(msg)
         r = va.first(va.check_frame(msg.header.frame_id, va.BODY_FRAME), va.check_wrench(tau, self.wrench_limit))
         return (None, r) if r is not None else (np.asarray(tau, dtype=float), None)
 
     _wrench_command = _wrench_achieved = _wrench
 
     def _pose(self, pose):
-        p, q = pose.position, pose.orientation
-        r = va.check_position([p.x, p.y, p.z], self.limits)
+        pos = rio.vector3_values(pose.position)
+        r = va.check_position(pos, self.limits)
         if r is not None:
             return None, r
-        qn, r = va.normalize_quaternion([q.x, q.y, q.z, q.w], self.limits.quat_tol, self.limits.quat_fix)
+        qn, r = va.normalize_quaternion(rio.quaternion_values(pose.orientation), self.limits.quat_tol,
+                                        self.limits.quat_fix)
         if qn is None:
             return None, r
-        return np.concatenate([[p.x, p.y, p.z], rio.quaternion_to_euler(*qn)]), r
+        return np.concatenate([pos, rio.quaternion_to_euler(*qn)]), r
 
     def _odometry(self, msg):
         r = va.first(va.check_frame(msg.header.frame_id, va.WORLD_FRAME),
@@ -172,8 +172,7 @@ class Guard:
                      va.check_finite(msg.twist.covariance, "twist.covariance"))
         if r is not None:
             return None, r
-        t = msg.twist.twist
-        nu = [t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z]
+        nu = rio.twist_values(msg.twist.twist)
         r = va.check_velocity(nu, self.limits)
         if r is not None:
             return None, r
@@ -192,8 +191,7 @@ class Guard:
         if r is not None:
             return None, r
         if quat is not None:
-            qn, r = va.normalize_quaternion([quat.x, quat.y, quat.z, quat.w], self.limits.quat_tol,
-                                            self.limits.quat_fix)
+            qn, r = va.normalize_quaternion(rio.quaternion_values(quat), self.limits.quat_tol, self.limits.quat_fix)
             if qn is None:
                 return None, r
         # decodable (covariances, -1 markers); the decoder renormalises the quaternion itself. The result is the
@@ -201,9 +199,8 @@ class Guard:
         return rio.msg_to_measurements(key, msg, self.rho, self.g), r
 
     def _sensors_imu(self, msg):
-        w = msg.angular_velocity
         return self._instrument(msg, "sensors/imu", va.BODY_FRAME, (
-            va.check_bound([w.x, w.y, w.z], self.limits.angular_velocity, "angular velocity"),
+            va.check_bound(rio.vector3_values(msg.angular_velocity), self.limits.angular_velocity, "angular velocity"),
             va.check_finite(msg.orientation_covariance, "orientation_covariance"),
             va.check_finite(msg.angular_velocity_covariance, "angular_velocity_covariance")), msg.orientation)
 
@@ -218,14 +215,13 @@ class Guard:
     def _sensors_dvl(self, msg):
         t = msg.twist.twist
         return self._instrument(msg, "sensors/dvl", va.BODY_FRAME, (
-            va.check_linear_velocity([t.linear.x, t.linear.y, t.linear.z], self.limits),
-            va.check_bound([t.angular.x, t.angular.y, t.angular.z], self.limits.angular_velocity, "angular"),
+            va.check_linear_velocity(rio.vector3_values(t.linear), self.limits),
+            va.check_bound(rio.vector3_values(t.angular), self.limits.angular_velocity, "angular"),
             va.check_finite(msg.twist.covariance, "twist.covariance")))
 
     def _sensors_position(self, msg):
-        p = msg.pose.pose.position
         return self._instrument(msg, "sensors/position", va.WORLD_FRAME, (
-            va.check_position([p.x, p.y, p.z], self.limits),
+            va.check_position(rio.vector3_values(msg.pose.pose.position), self.limits),
             va.check_finite(msg.pose.covariance, "pose.covariance")), msg.pose.pose.orientation)
 
     def _sensors_sync(self, msg):

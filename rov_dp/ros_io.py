@@ -187,9 +187,8 @@ def _set_pose(pose, eta):
 
 
 def _get_pose(pose, name):
-    p, q = pose.position, pose.orientation
-    pos = as_vector([p.x, p.y, p.z], 3, f"{name}.position")
-    quat = as_vector([q.x, q.y, q.z, q.w], 4, f"{name}.orientation")
+    pos = as_vector(vector3_values(pose.position), 3, f"{name}.position")
+    quat = as_vector(quaternion_values(pose.orientation), 4, f"{name}.orientation")
     return np.concatenate([pos, quaternion_to_euler(*quat)])
 
 
@@ -197,8 +196,27 @@ def _set_vec3(v, a):
     v.x, v.y, v.z = float(a[0]), float(a[1]), float(a[2])
 
 
-def _get_vec3(v):
+# Raw field read-outs, unchecked (the decoders here and rov_dp.guard's checks start from them).
+def vector3_values(v) -> list:
+    """[x, y, z] of a Vector3 or Point."""
     return [v.x, v.y, v.z]
+
+
+def quaternion_values(q) -> list:
+    """[x, y, z, w] of a Quaternion."""
+    return [q.x, q.y, q.z, q.w]
+
+
+def twist_values(t) -> list:
+    """[linear; angular] (6) of a Twist."""
+    a, b = t.linear, t.angular
+    return [a.x, a.y, a.z, b.x, b.y, b.z]
+
+
+def wrench_values(msg) -> list:
+    """[force; torque] (6) of a WrenchStamped."""
+    f, m = msg.wrench.force, msg.wrench.torque
+    return [f.x, f.y, f.z, m.x, m.y, m.z]
 
 
 # --- Odometry <-> (eta, nu, P) ---------------------------------------------------------------------------------
@@ -221,8 +239,7 @@ def odometry_msg(t_or_ns, eta, nu, cov=None, frame_id=WORLD_FRAME, child_frame_i
 def odometry_to_arrays(msg: Odometry):
     """-> (eta (6,), nu (6,), P (12, 12) block-diagonal from the two 6x6 covariances)."""
     eta = _get_pose(msg.pose.pose, "pose")
-    t = msg.twist.twist
-    nu = as_vector(_get_vec3(t.linear) + _get_vec3(t.angular), 6, "twist")
+    nu = as_vector(twist_values(msg.twist.twist), 6, "twist")
     P = np.zeros((12, 12))
     P[:6, :6] = as_matrix(msg.pose.covariance, 6, "pose.covariance")
     P[6:, 6:] = as_matrix(msg.twist.covariance, 6, "twist.covariance")
@@ -253,8 +270,7 @@ def wrench_msg(t_or_ns, tau, frame_id=BODY_FRAME, plain=False) -> WrenchStamped:
 
 
 def wrench_to_array(msg: WrenchStamped) -> np.ndarray:
-    w = msg.wrench
-    return as_vector(_get_vec3(w.force) + _get_vec3(w.torque), 6, "wrench")
+    return as_vector(wrench_values(msg), 6, "wrench")
 
 
 def pose_msg(t_or_ns, eta, frame_id=WORLD_FRAME, plain=False) -> PoseStamped:
@@ -276,7 +292,7 @@ def current_msg(t_or_ns, v_ned, frame_id=WORLD_FRAME, plain=False) -> TwistStamp
 
 
 def current_to_array(msg: TwistStamped) -> np.ndarray:
-    return as_vector(_get_vec3(msg.twist.linear), 3, "current")
+    return as_vector(vector3_values(msg.twist.linear), 3, "current")
 
 
 # --- thrusters -------------------------------------------------------------------------------------------------
@@ -383,9 +399,8 @@ def imu_msg(t_or_ns, indices, z, R, frame_id=BODY_FRAME, plain=False) -> Imu:
 
 def imu_to_measurement(msg: Imu):
     """-> (indices, z, R) of the components the message measures (angles wrapped by the quaternion)."""
-    o = msg.orientation
-    eul = quaternion_to_euler(*as_vector([o.x, o.y, o.z, o.w], 4, "imu.orientation"))
-    rates = as_vector(_get_vec3(msg.angular_velocity), 3, "imu.angular_velocity")
+    eul = quaternion_to_euler(*as_vector(quaternion_values(msg.orientation), 4, "imu.orientation"))
+    rates = as_vector(vector3_values(msg.angular_velocity), 3, "imu.angular_velocity")
     i1, R1 = _measured(msg.orientation_covariance, _IMU_ORI, "imu.orientation_covariance")
     i2, R2 = _measured(msg.angular_velocity_covariance, _IMU_RATE, "imu.angular_velocity_covariance")
     vals = dict(zip(_IMU_ORI + _IMU_RATE, list(eul) + rates.tolist()))
@@ -447,8 +462,7 @@ def twist_cov_msg(t_or_ns, indices, z, R, frame_id=BODY_FRAME, plain=False) -> T
 
 
 def twist_cov_to_measurement(msg: TwistWithCovarianceStamped):
-    t = msg.twist.twist
-    nu = as_vector(_get_vec3(t.linear) + _get_vec3(t.angular), 6, "dvl.twist")
+    nu = as_vector(twist_values(msg.twist.twist), 6, "dvl.twist")
     idx, R = _measured(msg.twist.covariance, _TWIST, "dvl.covariance")
     return np.array(idx, dtype=np.intp), nu[[i - 6 for i in idx]], R
 
