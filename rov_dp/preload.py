@@ -17,8 +17,8 @@ server reports (a child killed by signal s gives 128 + s, as a shell does). If t
 its child is SIGKILLed too (pidfd watch): killing a listed pid kills that node; if the server is not there, the launcher starts the executable the
 ordinary way, so ROV_DP_PRELOAD is only ever a speed-up.
 
-Fork safety: the server imports the ROS-free modules and runs short batch-of-one offline loops (to load the
-numba kernels the nodes use); it never imports rclpy (its wheel starts Fast DDS threads when loaded), and
+Fork safety: the server imports the ROS-free modules and the message classes and compiles one trivial numba
+function (numba's CPU target set-up, ~0.5 s, is then shared); it never imports rclpy (its wheel starts Fast DDS threads when loaded), and
 OpenBLAS runs without a thread pool, so the children start from a single-threaded process (checked: the
 server refuses to serve with more than one thread, and the clients then start their nodes the ordinary way).
 """
@@ -104,16 +104,45 @@ PRELOADED = ("numpy", "scipy.linalg", "numba", "yaml", "rosbags.rosbag2", "rov_s
 
 
 def warm_up() -> None:
-    """Import the nodes' ROS-free modules and load the numba kernels of batch-of-one loops (what nodes run)."""
+    """Import the nodes' ROS-free modules and message classes, and set up numba's CPU target."""
     import importlib
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # no BLAS thread pool (the nodes' matrices are 12x12)
     for name in PRELOADED:
         importlib.import_module(name)
-    from rov_dp import closed_loop
-    closed_loop.simulate(duration=0.2, batch=1, record=False)
-    closed_loop.simulate(controller="pid", duration=0.02, batch=1, record=False)
+    _message_types()
+    # numba's CPU target (LLVM) is set up once here; each node then loads only its own cached kernels, in
+    # parallel with the others (measured: 4.6-5.2 s to the first command, against 5.2-5.3 s when this process
+    # also ran a short offline loop to load every kernel, serially, before the first fork)
+    from numba import njit
+    njit(lambda x: x + 1.0)(1.0)
+    # rclpy's logger finds its caller with inspect.getframeinfo, whose first call maps every loaded module to its
+    # file (a realpath per module: ~0.4 s with numba and scipy loaded); map them here, once, for every child
+    import inspect
+    inspect.getframeinfo(sys._getframe())
     if "rclpy" in sys.modules:
         raise RuntimeError("rclpy was imported by the warm-up")
+
+
+def _message_types() -> None:
+    """Import the message and service classes the nodes use, with their C type support (~0.3 s a process): the
+    topics' types (rov_dp.cdr's schemas) and those of rclpy's own parameter, rosout and type-description
+    endpoints. These load the rosidl libraries only, not rclpy or Fast DDS."""
+    import importlib
+
+    from rov_dp import cdr
+    names = set(cdr.PLAIN) | {"rcl_interfaces/msg/ParameterEvent", "rcl_interfaces/msg/Log"}
+    classes = []
+    for name in sorted(names):
+        pkg, kind, cls = name.split("/")
+        classes.append(getattr(importlib.import_module(f"{pkg}.{kind}"), cls))
+    for pkg, srvs in (("rcl_interfaces", ("DescribeParameters", "GetParameters", "GetParameterTypes",
+                                          "ListParameters", "SetParameters", "SetParametersAtomically")),
+                      ("type_description_interfaces", ("GetTypeDescription",))):
+        mod = importlib.import_module(f"{pkg}.srv")
+        for srv in srvs:
+            classes += [getattr(mod, srv), getattr(mod, srv).Request, getattr(mod, srv).Response]
+    for c in classes:
+        c.__class__.__import_type_support__()
 
 
 def _threads() -> int:
