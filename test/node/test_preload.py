@@ -80,7 +80,8 @@ def test_a_forked_node_refuses_a_bad_parameter_with_its_status_and_message(serve
     assert p.returncode == 2 and "[allocator] refusing to start" in err, err   # its stderr reached ours
 
 
-def test_sigint_to_the_client_stops_the_node_cleanly(server, tmp_path):
+def _scenario_node(server, tmp_path):
+    """A scenario node (it idles without /clock) forked for a client: (client process, node pid), once up."""
     sock, log = server
     out = tmp_path / "scenario.log"
     with open(out, "w") as f:
@@ -88,19 +89,18 @@ def test_sigint_to_the_client_stops_the_node_cleanly(server, tmp_path):
                              stderr=subprocess.STDOUT)
     child = _forked_pid(log, "scenario", p.pid)
     _wait_for(lambda: "set-point(s)" in out.read_text(), 60, "the scenario node to come up")
+    return p, child
+
+
+def test_sigint_to_the_client_stops_the_node_cleanly(server, tmp_path):
+    p, child = _scenario_node(server, tmp_path)
     p.send_signal(signal.SIGINT)
     assert p.wait(timeout=30) == 0
     _wait_for(lambda: not _alive(child), 10, "the node to end")
 
 
 def test_killing_the_client_kills_its_node(server, tmp_path):
-    sock, log = server
-    out = tmp_path / "scenario.log"
-    with open(out, "w") as f:
-        p = subprocess.Popen([ROS2, "run", "rov_dp", "scenario"], env=_client_env(tmp_path, sock), stdout=f,
-                             stderr=subprocess.STDOUT)
-    child = _forked_pid(log, "scenario", p.pid)
-    _wait_for(lambda: "set-point(s)" in out.read_text(), 60, "the scenario node to come up")
+    p, child = _scenario_node(server, tmp_path)
     p.kill()
     p.wait(timeout=10)
     _wait_for(lambda: not _alive(child), 10, "the node to die with its client")   # no orphan
