@@ -17,6 +17,7 @@ import numpy as np
 
 from rov_dp import node_common as nc
 from rov_dp import ros_io as rio
+from rov_sim.sensors import Measurement
 
 INSTRUMENTS = ("sensors/imu", "sensors/depth", "sensors/dvl", "sensors/position")
 PARAMS = [
@@ -69,7 +70,6 @@ class KalmanNode(nc.RovNode):
         meas = self.guard.check(topic, msg)   # the message's measurements, decoded by the guard's check
         if meas is None:
             return   # rejected: never buffered, so never fused
-        from rov_sim.sensors import Measurement
         ns = rio.stamp_to_ns(msg.header.stamp)
         self.buf[(rio.instrument_topic(topic), ns)] = [Measurement(name, idx, ns / 1e9, z.reshape(1, -1), R, angle)
                                                       for name, idx, z, R, angle in meas]
@@ -109,7 +109,6 @@ class KalmanNode(nc.RovNode):
                 self.tau_key = t_ns
                 if self.buf:  # real time: samples whose sync was lost are dropped after 10 s
                     self.buf = {k: v for k, v in self.buf.items() if k[1] > t_ns - 10_000_000_000}
-
 
 
 PARAMS_KF = ("process_noise", "process_noise_scale", "noise_model", "prediction_period", "initial_covariance")
