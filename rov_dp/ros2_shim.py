@@ -82,12 +82,12 @@ def main(argv: list[str] | None = None) -> int:
     except LookupError as e:
         print(str(e), file=sys.stderr)
         return 1
-    sock = os.environ.get("ROV_DP_PRELOAD")
+    from rov_dp import preload   # light: the client half imports only the standard library
+    sock = os.environ.get(preload.ENV)
     if sock and pkg == "rov_dp":
         from rov_dp.executables import NODES
-        from rov_dp.preload import run_via_server
         if exe in NODES:
-            code = run_via_server(sock, exe, [str(path), *rest])
+            code = preload.run_via_server(sock, exe, [str(path), *rest])
             if code is not None:
                 return code
     sys.stdout.flush()

@@ -12,6 +12,7 @@ import pytest
 from rosbags.rosbag2 import Reader
 
 from dds_harness import ROOT, fresh_domain, node_env
+from rov_dp import preload
 
 VENV_BIN = Path(sys.executable).parent
 ROS2 = str(VENV_BIN / "ros2")
@@ -52,7 +53,7 @@ def server(tmp_path):
 
 def _client_env(tmp_path, sock):
     env = node_env(fresh_domain(), tmp_path)
-    env["ROV_DP_PRELOAD"] = str(sock)
+    env[preload.ENV] = str(sock)
     return env
 
 
