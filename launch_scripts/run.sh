@@ -18,8 +18,8 @@
 # --compose a,b,c runs those nodes in one process (`ros2 run rov_dp container`, same nodes, parameters, topics):
 # fewer processes to start and no process hop between them, so a lockstep run is faster (bench_graph.py).
 # Start-up: with two or more processes to start, they are forked from one warmed-up preload server
-# (rov_dp.preload: imports and numba kernels loaded once; each node still its own process, process group, log
-# and DDS participant); --no-preload starts each afresh. With ROV_DP_EXIT_WITH_PARENT set in its environment,
+# (rov_dp.preload: imports, message classes and numba's set-up done once; each node still its own process,
+# process group, log and DDS participant); --no-preload starts each afresh. With ROV_DP_EXIT_WITH_PARENT set in its environment,
 # the script ends the run (as on Ctrl-C) when the process that started it dies.
 #
 # DIR/ afterwards: bag/ (rosbag2, MCAP by default), params/<node>.yaml (the exact parameters each node used,
@@ -35,6 +35,7 @@ ALL_NODES="recorder,sensors,kalman,controller,allocator,scenario,plant"
 
 t0=$(date +%s.%N)      # launch: start-up is measured from here (bench_graph.py)
 t0_ns=$(date +%s%N)
+exit_with_parent="${ROV_DP_EXIT_WITH_PARENT:-}"   # the caller's wish (this script sets it for its nodes below)
 orig_args=("$@")
 controller=l1 mode=lockstep duration="" seed=-1 out="" nodes="$ALL_NODES" scenario=scenario_paper.yaml
 method=pinv storage=mcap timeout="" extra_params=() keep_going=0 compose="" preload=1
@@ -205,7 +206,7 @@ stop_preload() {
   kill -KILL "$preload_pid" 2>/dev/null; wait "$preload_pid" 2>/dev/null
   rm -rf "$preload_dir"; preload_pid=""
 }
-if [[ -n "${ROV_DP_EXIT_WITH_PARENT:-}" ]]; then   # set by our caller: end the run when the caller dies
+if [[ -n "$exit_with_parent" ]]; then   # set by our caller: end the run when the caller dies
   launcher=$PPID
   ( while kill -0 "$launcher" 2>/dev/null && [[ "$(ps -o ppid= -p $$ 2>/dev/null | tr -d ' ')" == "$launcher" ]]; do sleep 0.5; done
     kill -TERM $$ 2>/dev/null ) &
