@@ -11,11 +11,15 @@ One fused numba kernel does all of it for every vehicle of a batch; `step(n=...)
 the inputs are held: the thrusters are linear with a held input, so their forces over the n steps and their
 final state come in closed form from tables of the recursion (ThrusterDynamics.held_input_tables; equal to
 stepping them one at a time to round-off), and a step costs the RK4 of the vehicle and 6 (m + 1) multiply-adds
-for the wrench instead of the 8-thruster state update (0.9 -> 0.7 us per vehicle-step, measured). Two compilations of that kernel exist, serial and prange over vehicles; they run the same
-per-vehicle code and give bit-identical results. For a batch >= PARALLEL_MIN_BATCH the plant times its calls
-and uses whichever is faster now (`_KernelChooser`): on an idle 2-core machine the parallel one halves the time,
-but when other processes load the cores the threads wait for each other at every call and it is 3-4x SLOWER
-than the serial one (measured, batch 50), so a fixed choice is wrong half of the time.
+for the wrench instead of the 8-thruster state update. The vehicles go through in blocks of LANES whose RK4 steps
+LLVM vectorises across the vehicles (the lane kernel below: 4 vehicles per AVX2 instruction, ~2-4x less time per
+vehicle-step at batch 47 than one vehicle at a time, measured); a block with fewer than VECTOR_MIN vehicles (a
+node's single vehicle) runs them one at a time. Both paths give the same results to round-off (~1e-16
+relative per step). Two compilations of the batch kernel exist, serial and prange over blocks; they give
+bit-identical results. For a batch >= PARALLEL_MIN_BATCH the plant times its calls and uses whichever is faster
+now (`_KernelChooser`): on an idle 2-core machine the parallel one is faster, but when other processes load the
+cores the threads wait for each other at every call and it is 3-4x SLOWER than the serial one (measured, batch
+50), so a fixed choice is wrong half of the time.
 """
 from __future__ import annotations
 
@@ -27,14 +31,14 @@ from numba import njit, prange
 
 from .params import VehicleParams, load_vehicle
 from .thrusters import ThrusterModel, static_thrust
-from .vehicle import _FM, GimbalLockError, Vehicle, _rk4
+from .vehicle import _FM, GimbalLockError, Vehicle, _rk4, consts_tuple
 
 PARALLEL_MIN_BATCH = 16  # below this the thread start-up costs more than it saves (measured)
 PARALLEL_CHUNK = 1      # vehicles per work item of the parallel kernel (see _plant_batch_parallel)
 PROBE_MIN, PROBE_MAX, PROBE_BURST = 32, 256, 2   # tries of the slower kernel (see _KernelChooser)
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def _plant_member(n, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO, TAU, W):
     """nsteps plant steps of vehicle n with everything held (module docstring); FO / TAU are the means over the
     steps; W[n] is its scratch row. False at the pitch singularity: the vehicle is then frozen at its state
@@ -94,21 +98,154 @@ def _plant_member(n, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, 
     return ok
 
 
-@njit(cache=True, fastmath=_FM)
+# --- the lane kernel -------------------------------------------------------------------------------------------
+# Vehicles are processed in blocks of LANES, each block a (ROWS, LANES) slab of one work vector, row r of lane l at
+# r * LANES + l: the per-step loop over the lanes of a block then reads and writes consecutive doubles at constant
+# offsets, which LLVM's loop vectoriser turns into SIMD code (4 vehicles per AVX2 instruction here; ~3x less time
+# per vehicle-step than one vehicle at a time, measured). What it needs, each found by LLVM's missed-vectorisation
+# remarks: unsigned indices (no negative-index wrap-around select), the model constants as a tuple (no second
+# array that might alias the work vector), error_model="numpy" (no division-by-zero exit) in every function
+# inlined into the loop, and the offsets as literals (so the thruster order is padded to MAX_ORDER).
+LANES = 8
+VECTOR_MIN = 3                     # a block with fewer vehicles runs them one at a time (break-even, measured)
+MAX_ORDER = 3                      # thruster-dynamics order the kernel holds (the T200 model of [vB] Eq. 19 is 3)
+_RX, _RVC, _REXT, _RQ, _RP = 0, 12, 15, 21, 27   # rows: x, V_c, external wrench, Tc u, Tc z[0] (6 x MAX_ORDER)
+_RTAU, _RALIVE, _RFAIL, ROWS = 45, 51, 52, 53    # mean wrench accumulator, 1.0 while not failed, failing step
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def _plant_block(b, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO, TAU, OK,
+                 WK):
+    """nsteps plant steps of the vehicles of block b with everything held (module docstring); FO / TAU are the
+    means over the steps. A vehicle that reaches the pitch singularity is frozen at its state before the failing
+    step, OK False.
+
+    The thrusters are linear and their input is held, so their state and mean forces over the steps follow in
+    closed form from z[0] (ThrusterDynamics.held_input_tables: A, beta, e, d and prefix sums ecum, dcum):
+    tau_s = ext + (Tc z[0]) e_s + (Tc u) d_s costs 6 (m + 1) multiply-adds per step."""
+    N, nt, m = X.shape[0], Z.shape[1], Z.shape[2]
+    L = LANES
+    o = np.uint64(b * ROWS * L)
+    n0 = b * L
+    if N - n0 < VECTOR_MIN:         # too few vehicles to fill the lanes: one at a time is cheaper
+        W = np.empty((N, nt + 6 * m + 12))
+        for n in range(n0, N):
+            OK[n] = _plant_member(n, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO,
+                                  FO, TAU, W)
+        return
+    for l in range(L):              # load the block; lanes past the batch are idle vehicles at rest
+        n = n0 + l
+        for r in range(ROWS):
+            WK[o + np.uint64(r * L + l)] = 0.0
+        WK[o + np.uint64(_RALIVE * L + l)] = 1.0
+        if n >= N:
+            continue
+        for i in range(12):
+            WK[o + np.uint64((_RX + i) * L + l)] = X[n, i]
+        for i in range(3):
+            WK[o + np.uint64((_RVC + i) * L + l)] = VC[n, i]
+        u = np.empty(nt)
+        for i in range(nt):         # static map of the held (saturated) commands: once, not once per step
+            u[i] = EFF[n, i] * static_thrust(min(1.0, max(-1.0, V[n, i])), c)
+        for j in range(6):
+            qj = 0.0
+            for i in range(nt):
+                qj += Tc[j, i] * u[i]
+            WK[o + np.uint64((_REXT + j) * L + l)] = EXT[n, j]
+            WK[o + np.uint64((_RQ + j) * L + l)] = qj
+            for a in range(m):
+                pa = 0.0
+                for i in range(nt):
+                    pa += Tc[j, i] * Z[n, i, a]
+                WK[o + np.uint64((_RP + j * MAX_ORDER + a) * L + l)] = pa
+    for s in range(nsteps):
+        ds = d[s]
+        e0 = e[s, 0]
+        e1 = e[s, 1] if m > 1 else 0.0
+        e2 = e[s, 2] if m > 2 else 0.0
+        fs = float(s)
+        for l0 in range(L):         # the SIMD loop: one RK4 step of every lane (a constant count: see above)
+            lu = np.uint64(l0)
+            q = o + lu
+            alive = WK[q + np.uint64(_RALIVE * L)]
+            x = (WK[q], WK[q + np.uint64(L)], WK[q + np.uint64(2 * L)], WK[q + np.uint64(3 * L)],
+                 WK[q + np.uint64(4 * L)], WK[q + np.uint64(5 * L)], WK[q + np.uint64(6 * L)],
+                 WK[q + np.uint64(7 * L)], WK[q + np.uint64(8 * L)], WK[q + np.uint64(9 * L)],
+                 WK[q + np.uint64(10 * L)], WK[q + np.uint64(11 * L)])
+            vc = (WK[q + np.uint64(_RVC * L)], WK[q + np.uint64((_RVC + 1) * L)], WK[q + np.uint64((_RVC + 2) * L)])
+            t0 = (WK[q + np.uint64(_REXT * L)] + WK[q + np.uint64(_RQ * L)] * ds + WK[q + np.uint64(_RP * L)] * e0
+                  + WK[q + np.uint64((_RP + 1) * L)] * e1 + WK[q + np.uint64((_RP + 2) * L)] * e2)
+            t1 = (WK[q + np.uint64((_REXT + 1) * L)] + WK[q + np.uint64((_RQ + 1) * L)] * ds
+                  + WK[q + np.uint64((_RP + 3) * L)] * e0 + WK[q + np.uint64((_RP + 4) * L)] * e1
+                  + WK[q + np.uint64((_RP + 5) * L)] * e2)
+            t2 = (WK[q + np.uint64((_REXT + 2) * L)] + WK[q + np.uint64((_RQ + 2) * L)] * ds
+                  + WK[q + np.uint64((_RP + 6) * L)] * e0 + WK[q + np.uint64((_RP + 7) * L)] * e1
+                  + WK[q + np.uint64((_RP + 8) * L)] * e2)
+            t3 = (WK[q + np.uint64((_REXT + 3) * L)] + WK[q + np.uint64((_RQ + 3) * L)] * ds
+                  + WK[q + np.uint64((_RP + 9) * L)] * e0 + WK[q + np.uint64((_RP + 10) * L)] * e1
+                  + WK[q + np.uint64((_RP + 11) * L)] * e2)
+            t4 = (WK[q + np.uint64((_REXT + 4) * L)] + WK[q + np.uint64((_RQ + 4) * L)] * ds
+                  + WK[q + np.uint64((_RP + 12) * L)] * e0 + WK[q + np.uint64((_RP + 13) * L)] * e1
+                  + WK[q + np.uint64((_RP + 14) * L)] * e2)
+            t5 = (WK[q + np.uint64((_REXT + 5) * L)] + WK[q + np.uint64((_RQ + 5) * L)] * ds
+                  + WK[q + np.uint64((_RP + 15) * L)] * e0 + WK[q + np.uint64((_RP + 16) * L)] * e1
+                  + WK[q + np.uint64((_RP + 17) * L)] * e2)
+            # the failing step's wrench counts in the mean (as when stepping one vehicle at a time), later ones not
+            WK[q + np.uint64(_RTAU * L)] += alive * t0
+            WK[q + np.uint64((_RTAU + 1) * L)] += alive * t1
+            WK[q + np.uint64((_RTAU + 2) * L)] += alive * t2
+            WK[q + np.uint64((_RTAU + 3) * L)] += alive * t3
+            WK[q + np.uint64((_RTAU + 4) * L)] += alive * t4
+            WK[q + np.uint64((_RTAU + 5) * L)] += alive * t5
+            ok, y = _rk4(x, (t0, t1, t2, t3, t4, t5), vc, dt, C)
+            go = ok and alive != 0.0
+            for i in range(12):
+                WK[q + np.uint64(i * L)] = y[i] if go else x[i]
+            if alive != 0.0 and not ok:
+                WK[q + np.uint64(_RFAIL * L)] = fs
+            WK[q + np.uint64(_RALIVE * L)] = 1.0 if go else 0.0
+    for l in range(L):              # store the block
+        n = n0 + l
+        if n >= N:
+            break
+        alive = WK[o + np.uint64(_RALIVE * L + l)] != 0.0
+        s = nsteps if alive else int(WK[o + np.uint64(_RFAIL * L + l)])
+        last = min(s, nsteps - 1)   # the steps whose forces count in the means: 0 .. last
+        for i in range(nt):
+            ui = EFF[n, i] * static_thrust(min(1.0, max(-1.0, V[n, i])), c)
+            fi = dcum[last] * ui
+            for a in range(m):
+                fi += ecum[last, a] * Z[n, i, a]
+                acc = beta[s, a] * ui
+                for k in range(m):
+                    acc += A[s, a, k] * Z[n, i, k]
+                ZO[n, i, a] = acc
+            FO[n, i] = fi / nsteps  # mean over the steps requested (a frozen vehicle counts its steps until the failure)
+        for i in range(12):
+            XO[n, i] = WK[o + np.uint64((_RX + i) * L + l)]
+        for j in range(6):
+            TAU[n, j] = WK[o + np.uint64((_RTAU + j) * L + l)] / nsteps
+        OK[n] = alive
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def _plant_batch_serial(X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO, TAU, OK):
-    W = np.empty((X.shape[0], Z.shape[1] + 6 * Z.shape[2] + 12))
-    for n in range(X.shape[0]):
-        OK[n] = _plant_member(n, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO,
-                              TAU, W)
+    nb = (X.shape[0] + LANES - 1) // LANES
+    WK = np.empty(nb * ROWS * LANES)
+    Ct = consts_tuple(C)
+    for b in range(nb):
+        _plant_block(b, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, Ct, XO, ZO, FO, TAU, OK,
+                     WK)
 
 
-@njit(cache=True, fastmath=_FM, parallel=True)
+@njit(cache=True, fastmath=_FM, error_model="numpy", parallel=True)
 def _plant_batch_parallel(X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO, TAU,
                           OK):
-    W = np.empty((X.shape[0], Z.shape[1] + 6 * Z.shape[2] + 12))
-    for n in prange(X.shape[0]):
-        OK[n] = _plant_member(n, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO,
-                              TAU, W)
+    nb = (X.shape[0] + LANES - 1) // LANES
+    WK = np.empty(nb * ROWS * LANES)
+    for b in prange(nb):   # the tuple is made inside the parallel region (numba passes at most 100-tuples into it)
+        _plant_block(b, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, consts_tuple(C), XO, ZO,
+                     FO, TAU, OK, WK)
 
 
 class _KernelChooser:
@@ -193,6 +330,9 @@ class Plant:
         self.n_thrusters = self.thrusters.n
         self._coeffs = np.ascontiguousarray(self.thrusters.coeffs)
         self._T = np.ascontiguousarray(self.thrusters.T)
+        if self.thrusters.dynamics.order > MAX_ORDER:
+            raise ValueError(f"thruster dynamics of order {self.thrusters.dynamics.order}: the plant kernel holds "
+                             f"at most {MAX_ORDER} states per thruster (rov_sim.plant.MAX_ORDER)")
         self._tables = {}       # n -> ThrusterDynamics.held_input_tables(n)
         self._chooser = (_KernelChooser() if self.batch >= PARALLEL_MIN_BATCH and numba.config.NUMBA_NUM_THREADS > 1
                          else None)

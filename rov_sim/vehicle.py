@@ -28,9 +28,9 @@ class GimbalLockError(FloatingPointError):
 
 
 # --- the equation of motion, one vehicle per call, in scalars and tuples (no arrays, no libm calls), so an RK4
-# step stays in registers. (LLVM, as numba drives it, does not vectorise the loops over vehicles that call it:
-# tried, see README "Benchmarks".) No 'reassoc' in the fast-math flags: the Cody-Waite reduction in _sincos must
-# be evaluated as written.
+# step stays in registers, and so that rov_sim.plant's lane loop over vehicles vectorises (no branch may leave the
+# loop: hence error_model="numpy", no division-by-zero check; constants indexed from a tuple, see consts_tuple).
+# No 'reassoc' in the fast-math flags: the Cody-Waite reduction in _sincos must be evaluated as written.
 _FM = {"nsz", "arcp", "contract"}
 # Cephes' minimax polynomials for sin / cos on [-pi/4, pi/4] (sin.c, ~1 ulp) and fdlibm's 33-bit split of pi/2
 # (q * _PIO2_1 and q * _PIO2_2 exact for |q| < 2^20, i.e. |angle| < 1.6e6 rad).
@@ -45,7 +45,24 @@ _PIO2_1, _PIO2_2, _PIO2_3 = 1.57079632673412561417e+00, 6.07710050630396597660e-
 _MI, _MRB, _MA, _DL, _DQ, _W, _B, _RG, _RB, _DIAG, _NCONST = 0, 36, 72, 108, 114, 120, 121, 122, 125, 128, 129
 
 
-@njit(cache=True, fastmath=_FM, inline="always")
+@njit(cache=True, inline="always")
+def consts_tuple(C):
+    """The packed model constants (Vehicle.consts) as a tuple: kernels that index them from a tuple keep them out of
+    memory, which is what lets LLVM vectorise the plant's lane loop (rov_sim.plant)."""
+    return (C[0], C[1], C[2], C[3], C[4], C[5], C[6], C[7], C[8], C[9], C[10], C[11],
+            C[12], C[13], C[14], C[15], C[16], C[17], C[18], C[19], C[20], C[21], C[22], C[23],
+            C[24], C[25], C[26], C[27], C[28], C[29], C[30], C[31], C[32], C[33], C[34], C[35],
+            C[36], C[37], C[38], C[39], C[40], C[41], C[42], C[43], C[44], C[45], C[46], C[47],
+            C[48], C[49], C[50], C[51], C[52], C[53], C[54], C[55], C[56], C[57], C[58], C[59],
+            C[60], C[61], C[62], C[63], C[64], C[65], C[66], C[67], C[68], C[69], C[70], C[71],
+            C[72], C[73], C[74], C[75], C[76], C[77], C[78], C[79], C[80], C[81], C[82], C[83],
+            C[84], C[85], C[86], C[87], C[88], C[89], C[90], C[91], C[92], C[93], C[94], C[95],
+            C[96], C[97], C[98], C[99], C[100], C[101], C[102], C[103], C[104], C[105], C[106], C[107],
+            C[108], C[109], C[110], C[111], C[112], C[113], C[114], C[115], C[116], C[117], C[118], C[119],
+            C[120], C[121], C[122], C[123], C[124], C[125], C[126], C[127], C[128])
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _sincos(a):
     """(sin a, cos a) in plain arithmetic, ~1 ulp: the plant step is 12-15 % faster than with libm's sin and cos
     (measured; a call spills the derivative's intermediates)."""
@@ -62,7 +79,7 @@ def _sincos(a):
     return sn, cs
 
 
-@njit(cache=True, fastmath=_FM, inline="always")
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _mv6(C, o, a0, a1, a2, a3, a4, a5):
     """M a for the row-major 6x6 matrix M = C[o:o+36] (6 products instead of 36 when the model's matrices are
     diagonal: the same result, the skipped terms are exact zeros)."""
@@ -76,7 +93,7 @@ def _mv6(C, o, a0, a1, a2, a3, a4, a5):
             C[o + 30] * a0 + C[o + 31] * a1 + C[o + 32] * a2 + C[o + 33] * a3 + C[o + 34] * a4 + C[o + 35] * a5)
 
 
-@njit(cache=True, fastmath=_FM, inline="always")
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _coriolis(C, o, n0, n1, n2, n3, n4, n5):
     """C(n) n for the symmetric 6x6 M = C[o:o+36], skew-symmetric form [n2 x a; n1 x a + n2 x b], (a; b) = M n."""
     a0, a1, a2, b0, b1, b2 = _mv6(C, o, n0, n1, n2, n3, n4, n5)
@@ -86,7 +103,7 @@ def _coriolis(C, o, n0, n1, n2, n3, n4, n5):
             n0 * a1 - n1 * a0 + n3 * b1 - n4 * b0)
 
 
-@njit(cache=True, fastmath=_FM, forceinline=True)
+@njit(cache=True, fastmath=_FM, error_model="numpy", forceinline=True)
 def _f(x, tau, vcn, C):
     """(ok, x_dot) for one vehicle: x a 12-tuple, tau a 6-tuple, NED current vcn a 3-tuple, C = Vehicle.consts.
     ok is False at gimbal lock (|cos theta| <= GIMBAL_COS_TOL); x_dot is then meaningless. Inlined by LLVM
@@ -142,7 +159,7 @@ def _f(x, tau, vcn, C):
                 p + e * sth / cth, cphi * q - sphi * r, e / cth, a[0], a[1], a[2], a[3], a[4], a[5])
 
 
-@njit(cache=True, fastmath=_FM, inline="always")
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _axpy12(x, h, k):
     """x + h k for 12-tuples."""
     return (x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3], x[4] + h * k[4],
@@ -150,7 +167,7 @@ def _axpy12(x, h, k):
             x[10] + h * k[10], x[11] + h * k[11])
 
 
-@njit(cache=True, fastmath=_FM, inline="always")
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _sel12(ok, y, x):
     """y if ok else x, element by element."""
     return (y[0] if ok else x[0], y[1] if ok else x[1], y[2] if ok else x[2], y[3] if ok else x[3],
@@ -158,7 +175,7 @@ def _sel12(ok, y, x):
             y[8] if ok else x[8], y[9] if ok else x[9], y[10] if ok else x[10], y[11] if ok else x[11])
 
 
-@njit(cache=True, fastmath=_FM, inline="always")
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _rk4(x, tau, vcn, dt, C):
     """(ok, x(t + dt)): classic RK4 of one vehicle with tau and V_c held over the step (zero-order hold);
     at gimbal lock ok is False and the state returned is x itself (frozen, never NaN)."""
@@ -187,7 +204,7 @@ def _t12(a):
     return (a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11])
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def _deriv_batch(X, TAU, VC, C, OUT, OK):
     for n in range(X.shape[0]):
         t, v = TAU[n], VC[n]
@@ -197,7 +214,7 @@ def _deriv_batch(X, TAU, VC, C, OUT, OK):
             OUT[n, i] = d[i] if ok else 0.0  # zero derivative, flagged
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def _rk4_batch(X, TAU, VC, dt, C, OUT, OK):
     for n in range(X.shape[0]):
         t, v = TAU[n], VC[n]

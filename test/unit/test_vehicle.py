@@ -181,6 +181,32 @@ def test_plant_batch_equals_single_plants():
     assert np.abs(batch.x - np.vstack([p.x for p in singles])).max() <= 1e-12
 
 
+def test_lane_kernel_equals_one_vehicle_at_a_time_including_a_frozen_lane():
+    """A batch of 11 runs one full SIMD block of 8 lanes and a tail of 3 (padded block); a batch of 1 runs the
+    one-at-a-time kernel. Same states, thrusts, wrenches and thruster states to round-off, and a member at the
+    pitch singularity in a lane is frozen (ok False, state unchanged) without touching its neighbours."""
+    import rov_sim.plant as pm
+    N = 11
+    assert N > pm.LANES and N % pm.LANES >= pm.VECTOR_MIN   # both block kinds of the lane kernel
+    V = rng.uniform(-1, 1, size=(N, 8))
+    x0 = rng.normal(0.0, 0.2, size=(N, 12))
+    x0[3, 4] = np.pi / 2                                    # lane 3 of block 0 starts singular
+    batch = Plant(batch=N, on_singular="flag")
+    batch.reset(x0)
+    singles = [Plant(on_singular="flag") for _ in range(N)]
+    for p, x in zip(singles, x0):
+        p.reset(x)
+    for k in range(30):
+        batch.step(V * np.cos(0.1 * k), [0.21, 0.21, 0.05], n=10)
+        for i, p in enumerate(singles):
+            p.step(V[i] * np.cos(0.1 * k), [0.21, 0.21, 0.05], n=10)
+    assert batch.ok.tolist() == [i != 3 for i in range(N)]
+    assert np.array_equal(batch.x[3], x0[3])
+    for name in ("x", "thrust", "tau", "z"):
+        got, want = getattr(batch, name), np.array([getattr(p, name)[0] for p in singles])
+        assert np.abs(got - want).max() <= 1e-12 * max(1.0, np.abs(want).max()), name
+
+
 def test_pitch_singularity_is_an_error_not_nan(vehicle):
     x = np.zeros(12)
     x[4] = np.pi / 2
