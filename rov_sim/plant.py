@@ -15,27 +15,21 @@ for the wrench instead of the 8-thruster state update. The vehicles go through i
 LLVM vectorises across the vehicles (the lane kernel below: 4 vehicles per AVX2 instruction, ~2-4x less time per
 vehicle-step at batch 47 than one vehicle at a time, measured); a block with fewer than VECTOR_MIN vehicles (a
 node's single vehicle) runs them one at a time. Both paths give the same results to round-off (~1e-16
-relative per step). Two compilations of the batch kernel exist, serial and prange over blocks; they give
-bit-identical results. For a batch >= PARALLEL_MIN_BATCH the plant times its calls and uses whichever is faster
-now (`_KernelChooser`): on an idle 2-core machine the parallel one is faster, but when other processes load the
-cores the threads wait for each other at every call and it is 3-4x SLOWER than the serial one (measured, batch
-50), so a fixed choice is wrong half of the time.
+relative per step). The block code is inlined into the one batch kernel: compiled as a function of its own and
+linked in, LLVM fused multiply-adds differently in a fresh compilation than in the cached one (1-ulp
+differences between a machine's first run and the next, found by test). There is no multi-threaded variant any
+more: with the vectorised lanes a prange over blocks saved nothing in the tuner (0.35 s serial against 0.37 s
+per 47-member generation, measured) and cost a second 30 s compilation.
 """
 from __future__ import annotations
 
-import time
-
-import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .params import VehicleParams, load_vehicle
 from .thrusters import ThrusterModel, static_thrust
 from .vehicle import _FM, GimbalLockError, Vehicle, _rk4, consts_tuple
 
-PARALLEL_MIN_BATCH = 16  # below this the thread start-up costs more than it saves (measured)
-PARALLEL_CHUNK = 1      # vehicles per work item of the parallel kernel (see _plant_batch_parallel)
-PROBE_MIN, PROBE_MAX, PROBE_BURST = 32, 256, 2   # tries of the slower kernel (see _KernelChooser)
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
@@ -113,7 +107,7 @@ _RX, _RVC, _REXT, _RQ, _RP = 0, 12, 15, 21, 27   # rows: x, V_c, external wrench
 _RTAU, _RALIVE, _RFAIL, ROWS = 45, 51, 52, 53    # mean wrench accumulator, 1.0 while not failed, failing step
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _plant_block(b, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO, TAU, OK,
                  WK):
     """nsteps plant steps of the vehicles of block b with everything held (module docstring); FO / TAU are the
@@ -229,73 +223,13 @@ def _plant_block(b, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, d
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
-def _plant_batch_serial(X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO, TAU, OK):
+def _plant_batch(X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO, TAU, OK):
     nb = (X.shape[0] + LANES - 1) // LANES
     WK = np.empty(nb * ROWS * LANES)
     Ct = consts_tuple(C)
     for b in range(nb):
         _plant_block(b, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, Ct, XO, ZO, FO, TAU, OK,
                      WK)
-
-
-@njit(cache=True, fastmath=_FM, error_model="numpy", parallel=True)
-def _plant_batch_parallel(X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO, TAU,
-                          OK):
-    nb = (X.shape[0] + LANES - 1) // LANES
-    WK = np.empty(nb * ROWS * LANES)
-    for b in prange(nb):   # the tuple is made inside the parallel region (numba passes at most 100-tuples into it)
-        _plant_block(b, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, consts_tuple(C), XO, ZO,
-                     FO, TAU, OK, WK)
-
-
-class _KernelChooser:
-    """Serial or parallel plant kernel, whichever currently costs less wall time per vehicle-step.
-
-    Each kernel's cost is an exponential moving average of its measured calls. The faster one runs; the other
-    is tried in a burst of PROBE_BURST calls once every PROBE_MIN x (its cost / the faster's cost) calls (at
-    most PROBE_MAX), and only the last call of a burst counts: the first call after a pause pays for waking the
-    worker threads (on a loaded machine a woken thread waits for a core), which steady use does not, and the
-    very first call of each kernel loads or compiles it. So a change of machine load is seen within a fraction
-    of a second, and probing a kernel 4x slower costs ~10 % of the time. Results do not depend on the choice
-    (identical per-vehicle code)."""
-
-    __slots__ = ("kernels", "cost", "measured", "best", "since", "interval", "burst", "probing")
-
-    def __init__(self):
-        self.kernels = (_plant_batch_serial, _plant_batch_parallel)
-        self.cost = [0.0, 0.0]
-        self.measured = [False, False]
-        self.best = 0
-        self.since = 0
-        self.interval = PROBE_MIN
-        self.burst = 0            # calls left in the current burst
-        self.probing = 0          # kernel of the current burst
-
-    def pick(self) -> int:
-        if self.burst == 0:
-            if not self.measured[0]:
-                self.probing, self.burst = 0, PROBE_BURST
-            elif not self.measured[1]:
-                self.probing, self.burst = 1, PROBE_BURST
-            else:
-                self.since += 1
-                if self.since < self.interval:
-                    return self.best
-                self.since = 0
-                self.probing, self.burst = 1 - self.best, PROBE_BURST
-        return self.probing
-
-    def record(self, i: int, seconds: float) -> None:
-        if self.burst:
-            self.burst -= 1
-            if self.burst:            # not the last call of the burst: not counted
-                return
-        self.cost[i] = seconds if not self.measured[i] else 0.7 * self.cost[i] + 0.3 * seconds
-        self.measured[i] = True
-        if self.measured[0] and self.measured[1]:
-            self.best = 0 if self.cost[0] <= self.cost[1] else 1
-            ratio = self.cost[1 - self.best] / max(self.cost[self.best], 1e-12)
-            self.interval = int(min(PROBE_MAX, PROBE_MIN * max(1.0, ratio)))
 
 
 def _batch_array(a, shape, buf):
@@ -334,9 +268,6 @@ class Plant:
             raise ValueError(f"thruster dynamics of order {self.thrusters.dynamics.order}: the plant kernel holds "
                              f"at most {MAX_ORDER} states per thruster (rov_sim.plant.MAX_ORDER)")
         self._tables = {}       # n -> ThrusterDynamics.held_input_tables(n)
-        self._chooser = (_KernelChooser() if self.batch >= PARALLEL_MIN_BATCH and numba.config.NUMBA_NUM_THREADS > 1
-                         else None)
-        self._kernel = _plant_batch_serial   # with a chooser: the kernel of the last call
         self.reset()
 
     def reset(self, x0=None):
@@ -376,22 +307,7 @@ class Plant:
             tab = self._tables[n] = self.thrusters.dynamics.held_input_tables(n)
         args = (self.x, self.z, V, vc, ext, eff, self.dt, n, self._coeffs, *tab, self._T, *self.vehicle.kernel_args,
                 xo, zo, self.thrust, self.tau, self.ok)
-        ch = self._chooser
-        if ch is None:
-            self._kernel(*args)
-        else:
-            i = ch.pick()
-            self._kernel = ch.kernels[i]
-            t0 = time.perf_counter()
-            if i:   # dynamic scheduling, PARALLEL_CHUNK vehicles at a time: a descheduled thread holds little
-                old = numba.set_parallel_chunksize(PARALLEL_CHUNK)
-                try:
-                    self._kernel(*args)
-                finally:
-                    numba.set_parallel_chunksize(old)
-            else:
-                self._kernel(*args)
-            ch.record(i, (time.perf_counter() - t0) / (N * n))
+        _plant_batch(*args)
         self._buf = (self.x, self.z)
         self.x, self.z = xo, zo
         if self.on_singular == "raise" and not self.ok.all():

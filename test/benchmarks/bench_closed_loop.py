@@ -4,8 +4,7 @@
    (target >= 100x, i.e. <= 0.6 s), with the time per component (instrumented run).
 2. 64 vehicles in one call (batch 64, common random numbers): us per vehicle per plant step.
 3. The GA's workload (batch 50, 60 s, record=False): seconds per generation and for 50 generations
-   (target <= 60 s), best and median of 3, with the plant kernel the plant chose (serial / parallel, by
-   measured wall time: rov_sim.plant._KernelChooser).
+   (target <= 60 s), best and median of 3.
 The PID baseline at its 5 ms period (12000 control steps) is timed too. The machine is shared: the load average
 is printed, and the main thread's CPU time next to the wall time (other processes inflate it less).
 test/benchmarks/bench_tuner.py compares the batched GA with the same episodes run one at a time.
@@ -97,13 +96,9 @@ def main():
     simulate(setup=sg, duration=1.0, record=False)
     runs = _runs(lambda: simulate(setup=sg, record=False))
     walls = sorted(w for w, _ in runs)
-    plant = next(iter(sg.worlds.values()))[0]
-    ch = getattr(plant, "_chooser", None)
-    kern = plant._kernel.__name__ if ch is None else (f"{('serial', 'parallel')[ch.best]} (measured cost serial "
-                                        f"{ch.cost[0] * 1e6:.2f}, parallel {ch.cost[1] * 1e6:.2f} us/vehicle-step)")
     print(f"GA workload: batch 50, 60 s, record=False: best {walls[0]:.2f} s, median {walls[len(walls) // 2]:.2f} s "
           f"per generation (main-thread CPU {min(c for _, c in runs):.2f} s) -> {50 * walls[0]:.0f} s "
-          f"(median {50 * walls[len(walls) // 2]:.0f} s) for 50 generations (target <= 60 s); plant kernel: {kern}")
+          f"(median {50 * walls[len(walls) // 2]:.0f} s) for 50 generations (target <= 60 s)")
     print(f"load average {os.getloadavg()[0]:.2f}")
 
 if __name__ == "__main__":

@@ -243,19 +243,38 @@ def test_multi_step_call_equals_single_steps():
     assert np.abs(a.thrust - np.mean(thrusts, axis=0)).max() <= 1e-12
 
 
-def test_serial_and_parallel_kernels_agree_bit_for_bit():
-    """The plant may pick either kernel by measured speed: they must give identical states."""
-    import rov_sim.plant as pm
-    N = 32
-    V = rng.uniform(-1, 1, size=(N, 8))
+CACHE_PROBE = """
+import sys, numpy as np
+from rov_sim.plant import Plant
+rng = np.random.default_rng(1)
+out = []
+for N in (1, 3, 11):                      # one-at-a-time path, a padded lane block, a full block + tail
+    V = rng.uniform(-1, 1, (N, 8))
+    p = Plant(batch=N)
+    p.reset(rng.normal(0, 0.2, (N, 12)))
+    for k in range(50):
+        p.step(V * np.cos(0.05 * k), [0.2, 0.2, 0.05], n=10)
+    out.append(p.x.ravel())
+np.save(sys.argv[1], np.concatenate(out))
+"""
+
+
+def test_plant_results_do_not_depend_on_whether_numba_compiled_or_loaded_the_kernel(tmp_path):
+    """A machine's first run compiles the plant kernel, later runs load it from numba's cache: the states must
+    be identical bit for bit (a kernel split over two compiled functions once gave 1-ulp differences here,
+    which would make the first lockstep run or tuning on a fresh machine differ from the next)."""
+    import os
+    import subprocess
+    import sys
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    script = tmp_path / "probe.py"
+    script.write_text(CACHE_PROBE)
     runs = []
-    for kernel in (pm._plant_batch_serial, pm._plant_batch_parallel):
-        p = Plant(batch=N)
-        p._chooser = None
-        p._kernel = kernel
-        for _ in range(20):
-            p.step(V, [0.21, 0.21, 0.05], n=5)
-        runs.append(p.x.copy())
+    for name in ("compiled", "cached"):
+        subprocess.run([sys.executable, str(script), str(tmp_path / f"{name}.npy")], env=env, check=True,
+                       timeout=600)
+        runs.append(np.load(tmp_path / f"{name}.npy"))
+    assert any((tmp_path / "numba").rglob("*.nbc")), "the first run left no cached kernel: the test proves nothing"
     assert np.array_equal(runs[0], runs[1])
 
 
