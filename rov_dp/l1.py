@@ -108,7 +108,6 @@ def _l1_step(X, R, att, att_a, att_b, att_pt, xhat, sig, ua, kg, tsg, PB, mKT, P
     N = X.shape[0]
     xa = np.empty(12)
     xh = np.empty(12)
-    xp = np.empty(12)
     v = np.empty(6)
     y_ = np.empty(6)
     uq = np.empty(6)
@@ -130,14 +129,14 @@ def _l1_step(X, R, att, att_a, att_b, att_pt, xhat, sig, ua, kg, tsg, PB, mKT, P
                 e = wrap_angle(e)
                 xh[i] = xa[i] + e
             xt_out[n, i] = e
-        for j in range(6):
-            y_[j] = 0.0
-            uq[j] = 0.0
-        for i in range(12):     # y = x~ PB and u_lqr = x_a (-K^T): rows of the (12, 6) matrices, contiguous
-            e, a = xt_out[n, i], xa[i]
-            for j in range(6):
-                y_[j] += e * PB[i, j]
-                uq[j] += a * mKT[i, j]
+        for j in range(6):      # y = x~ PB and u_lqr = x_a (-K^T), summed over i in order in registers
+            sy = 0.0
+            su = 0.0
+            for i in range(12):
+                sy += xt_out[n, i] * PB[i, j]
+                su += xa[i] * mKT[i, j]
+            y_[j] = sy
+            uq[j] = su
         for j in range(6):
             y = y_[j]
             s = sig[n, j]
@@ -157,18 +156,13 @@ def _l1_step(X, R, att, att_a, att_b, att_pt, xhat, sig, ua, kg, tsg, PB, mKT, P
             ulqr[n, j] = acc
             tau[n, j] = acc + u
             v[j] = u + s
-        for i in range(12):     # x^+ = x^ Phi^T + v G^T, accumulated row by row (inner loops contiguous)
-            xp[i] = 0.0
-        for k in range(12):
-            c = xh[k]
-            for i in range(12):
-                xp[i] += c * PhiT[k, i]
-        for j in range(6):
-            c = v[j]
-            for i in range(12):
-                xp[i] += c * GT[j, i]
-        for i in range(12):
-            xhat_new[n, i] = xp[i]
+        for i in range(12):     # x^+ = x^ Phi^T + v G^T: each element summed in order (k, then j) in a register
+            acc = 0.0
+            for k in range(12):
+                acc += xh[k] * PhiT[k, i]
+            for j in range(6):
+                acc += v[j] * GT[j, i]
+            xhat_new[n, i] = acc
 
 
 def lyapunov_P(A_m, Q_m) -> np.ndarray:
