@@ -12,8 +12,8 @@ the inputs are held: the thrusters are linear with a held input, so their forces
 final state come in closed form from tables of the recursion (ThrusterDynamics.held_input_tables; equal to
 stepping them one at a time to round-off), and a step costs the RK4 of the vehicle and 6 (m + 1) multiply-adds
 for the wrench instead of the 8-thruster state update. The vehicles go through in blocks of LANES whose RK4 steps
-LLVM vectorises across the vehicles (the lane kernel below: 4 vehicles per AVX2 instruction, ~2-4x less time per
-vehicle-step at batch 47 than one vehicle at a time, measured); a block with fewer than VECTOR_MIN vehicles (a
+LLVM vectorises across the vehicles (the lane kernel below: 4 vehicles per AVX2 instruction; 0.33 against 0.73 us
+per vehicle-step at batch 47 in 10-step calls, bench_plant.py); a block with fewer than VECTOR_MIN vehicles (a
 node's single vehicle) runs them one at a time. Both paths give the same results to round-off (~1e-16
 relative per step). The block code is inlined into the one batch kernel: compiled as a function of its own and
 linked in, LLVM fused multiply-adds differently in a fresh compilation than in the cached one (1-ulp
@@ -95,8 +95,8 @@ def _plant_member(n, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, 
 # --- the lane kernel -------------------------------------------------------------------------------------------
 # Vehicles are processed in blocks of LANES, each block a (ROWS, LANES) slab of one work vector, row r of lane l at
 # r * LANES + l: the per-step loop over the lanes of a block then reads and writes consecutive doubles at constant
-# offsets, which LLVM's loop vectoriser turns into SIMD code (4 vehicles per AVX2 instruction here; ~3x less time
-# per vehicle-step than one vehicle at a time, measured). What it needs, each found by LLVM's missed-vectorisation
+# offsets, which LLVM's loop vectoriser turns into SIMD code (4 vehicles per AVX2 instruction here; about half the
+# time per vehicle-step of the one-at-a-time code, measured). What it needs, each found by LLVM's missed-vectorisation
 # remarks: unsigned indices (no negative-index wrap-around select), the model constants as a tuple (no second
 # array that might alias the work vector), error_model="numpy" (no division-by-zero exit) in every function
 # inlined into the loop, and the offsets as literals (so the thruster order is padded to MAX_ORDER).
