@@ -62,6 +62,9 @@ def consts_tuple(C):
             C[120], C[121], C[122], C[123], C[124], C[125], C[126], C[127], C[128])
 
 
+assert _NCONST == 129, "consts_tuple spells out the 129 packed constants: extend it together with _NCONST"
+
+
 @njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _sincos(a):
     """(sin a, cos a) in plain arithmetic, ~1 ulp: the plant step is 12-15 % faster than with libm's sin and cos
