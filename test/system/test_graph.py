@@ -25,9 +25,18 @@ DESIGN_TOPICS = ["/clock", "odometry/truth", "current/truth", "thrusters/state",
 NODE_NAMES = ("plant", "sensors", "kalman", "controller", "allocator", "scenario", "recorder")
 
 
+def _terminal_signals():
+    """SIGINT/SIGQUIT at their defaults, as a terminal gives them: a background job (`make test &`) starts with
+    both ignored, and bash cannot trap a signal that was ignored when it started, so run.sh's Ctrl-C handling
+    would be untestable from such a pytest (found that way)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGQUIT, signal.SIG_DFL)
+
+
 def run_sh(out, *args, **popen):
     return subprocess.Popen(["bash", str(RUN), *map(str, args), "--out", str(out)], cwd=ROOT, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True, **popen)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True,
+                            preexec_fn=_terminal_signals, **popen)
 
 
 def finish(p, timeout):
