@@ -13,6 +13,12 @@ filter, pinv allocation), record=False. Printed side by side:
             The sample's J is checked against the batched J of the same genes (common random numbers: equal to
             round-off).
 
+Paired (--pairs P, default 7): P alternations, back to back, of one generation's evaluation (the 47 offspring in
+one batched call) and --pair-singles (default 2) of the same episodes one at a time; each pair gives a ratio of
+per-episode wall times from the same few seconds, and the min / median / max of the P ratios is printed. The VM's
+speed drifts between the two halves of the run above by as much as the target's margin; the pairs see the same
+machine. (The GA's own bookkeeping, ~4 % of a generation, is outside the pairs.)
+
 Targets: 50 generations <= 60 s wall (<= ~1.1 s per generation of 50 episodes), batching >= 20x faster than one
 at a time. The machine is shared (2 cores): each figure is the best of --repeat runs, the load average is printed,
 and so is the process CPU time, which other processes' load inflates less than wall time (the speed-up is printed
@@ -68,9 +74,11 @@ def main(argv=None):
     ap.add_argument("--singles", type=int, default=5, help="one-vehicle episodes measured (default 5)")
     ap.add_argument("--repeat", type=int, default=2, help="runs of each measurement, best reported (default 2)")
     ap.add_argument("--full", action="store_true", help="also run the full 50 generations (~1 min)")
+    ap.add_argument("--pairs", type=int, default=7, help="paired batched/single measurements (default 7)")
+    ap.add_argument("--pair-singles", type=int, default=2, help="single episodes per pair (default 2)")
     a = ap.parse_args(argv)
-    if a.generations < 1 or a.singles < 1 or a.repeat < 1:
-        ap.error("--generations, --singles and --repeat must be >= 1")
+    if min(a.generations, a.singles, a.repeat, a.pairs, a.pair_singles) < 1:
+        ap.error("--generations, --singles, --repeat, --pairs and --pair-singles must be >= 1")
 
     tu = Tuning(duration=60)
     t0 = time.perf_counter()
@@ -127,7 +135,27 @@ def main(argv=None):
     print(f"  target batching >= {TARGET_SPEEDUP:.0f}x one at a time: {speedup:.1f}x "
           f"{'PASS' if speedup >= TARGET_SPEEDUP else 'MISS'} (wall); {speedup_cpu:.1f}x on CPU time "
           f"({c1 * 1e3:.0f} vs {batched_cpu * 1e3:.1f} ms CPU per episode)")
+    ratios = paired(tu, warm, a.pairs, a.pair_singles)
+    print(f"  paired, {a.pairs} x (one generation of {POPULATION - 3} batched | {a.pair_singles} one at a time): "
+          f"speed-up min {min(ratios):.1f}x, median {float(np.median(ratios)):.1f}x, max {max(ratios):.1f}x "
+          f"(target {TARGET_SPEEDUP:.0f}x: {'PASS' if np.median(ratios) >= TARGET_SPEEDUP else 'MISS'} on the median)")
     print(f"  load average now {os.getloadavg()[0]:.2f} (shared machine: compare CPU and wall times)")
+
+
+def paired(tu: Tuning, warm: np.ndarray, pairs: int, n_single: int) -> list[float]:
+    """Speed-up per pair: a generation's evaluation (POPULATION - 3 offspring, one batched call) and n_single
+    episodes one at a time, back to back, so both halves of a ratio see the machine at the same speed."""
+    offspring = warm[: POPULATION - 3]
+    out = []
+    for _ in range(pairs):
+        w0 = time.perf_counter()
+        tu.cost(offspring)
+        batched_ep = (time.perf_counter() - w0) / offspring.shape[0]
+        w0 = time.perf_counter()
+        for i in range(n_single):
+            tu.cost(warm[i:i + 1])
+        out.append((time.perf_counter() - w0) / n_single / batched_ep)
+    return out
 
 
 if __name__ == "__main__":
