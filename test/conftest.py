@@ -12,7 +12,10 @@ from pathlib import Path
 
 import pytest
 
+# shared harnesses, imported by plain name from every test directory: dds_harness (node/) and test_graph's run.sh
+# helpers (system/)
 sys.path.insert(0, str(Path(__file__).resolve().parent / "node"))
+sys.path.insert(0, str(Path(__file__).resolve().parent / "system"))
 os.environ.setdefault("ROV_DP_EXIT_WITH_PARENT", "1")
 
 from dds_harness import Graph  # noqa: E402

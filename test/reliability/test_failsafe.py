@@ -16,11 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "system"))
-from dds_harness import run_sh_domain  # noqa: E402
-from test_graph import decode, finish, no_processes_left, read_bag, run_sh  # noqa: E402
+from dds_harness import run_sh_domain
+from test_graph import decode, finish, no_processes_left, read_bag, run_sh
 
-from rov_dp import ros_io as rio  # noqa: E402
+from rov_dp import ros_io as rio
 
 ROOT = Path(__file__).resolve().parents[2]
 

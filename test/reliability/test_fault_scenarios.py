@@ -106,10 +106,6 @@ def test_five_second_position_dropout_keeps_the_error_within_0_1_m(ctrl):
 def test_graph_with_every_fault_type_equals_the_offline_loop(tmp_path):
     """config/scenario_faults_example.yaml (pulse, dropout, current step, freeze, noise burst, weak and failed
     thruster) for 50 s through run.sh in lockstep: the bag's metrics equal the offline loop's with the same events."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "system"))
     from test_graph import _assert_close_tree, decode, finish, no_processes_left, read_bag, run_sh
 
     from rov_dp import ros_io as rio

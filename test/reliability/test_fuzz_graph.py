@@ -20,20 +20,17 @@ judge stamps against the latest of their clock and the stamps they accepted, nev
 step's real input is never refused as "future" and lockstep goes on (before that fix 2 of 5 runs stalled)."""
 import collections
 import random
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "system"))
-from test_graph import DESIGN_TOPICS, ROOT, decode, read_bag, stamps  # noqa: E402
+from test_graph import DESIGN_TOPICS, ROOT, decode, read_bag, stamps
 
-from rov_dp import ros_io as rio  # noqa: E402
-from rov_dp.node_common import TOPICS, msg_class  # noqa: E402
-from test_fuzz import FUZZ_N, SUBS, _diag_counts, malformed  # noqa: E402
+from rov_dp import ros_io as rio
+from rov_dp.node_common import TOPICS, msg_class
+from test_fuzz import FUZZ_N, SUBS, _diag_counts, malformed
 
 DUR, SEED = 90.0, 9               # the fuzz spans ~150-300 steps; the run goes on well past it
 K = int(round(DUR / 0.1))

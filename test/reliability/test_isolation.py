@@ -2,18 +2,15 @@
 (LOCALHOST discovery). Each bag must hold only its own vehicle: one message per control step on every topic,
 stamps without duplicates, and values equal to the offline loop of its own seed and allocation (a single
 foreign sample would break the count, the stamps or the equality)."""
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import yaml
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "system"))
-from test_graph import DESIGN_TOPICS, decode, finish, no_processes_left, read_bag, run_sh, stamps  # noqa: E402
+from test_graph import DESIGN_TOPICS, decode, finish, no_processes_left, read_bag, run_sh, stamps
 
-from rov_dp import ros_io as rio  # noqa: E402
-from rov_dp.closed_loop import simulate  # noqa: E402
+from rov_dp import ros_io as rio
+from rov_dp.closed_loop import simulate
 
 DUR, K = 20.0, 200
 

@@ -6,7 +6,6 @@ allocated after the change (which lies between the steps the request was sent an
 vehicle keeps station (max horizontal error < 0.2 m after the failure, the README's thruster-failure criterion),
 and the run equals the offline loop that re-allocates from that same step (the graph's run-time change is the
 offline `ThrusterAllocator.set_failed`)."""
-import sys
 import threading
 import time
 from pathlib import Path
@@ -14,12 +13,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "system"))
-from test_graph import decode, finish, no_processes_left, read_bag, run_sh  # noqa: E402
+from test_graph import decode, finish, no_processes_left, read_bag, run_sh
 
-from rov_dp import closed_loop as cl  # noqa: E402
-from rov_dp import ros_io as rio  # noqa: E402
-from rov_sim.scenario import parse_scenario  # noqa: E402
+from rov_dp import closed_loop as cl
+from rov_dp import ros_io as rio
+from rov_sim.scenario import parse_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 T_FAIL, DUR, SEED, THRUSTER = 20.0, 40.0, 8, 2

@@ -1,10 +1,7 @@
 """Tune -> validate (issue 5): the GA-tuned Kg shipped in config/controller_l1_tuned.yaml, loaded by the
 controller node with --params-file, meets the paper's claims in a 60 s lockstep run through the whole graph."""
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_graph import ROOT, finish, run_sh  # noqa: E402
+from test_graph import ROOT, finish, run_sh
 
 
 def test_tuned_l1_meets_the_paper_claims_through_the_graph(tmp_path):
