@@ -108,6 +108,19 @@ _RTAU, _RALIVE, _RFAIL, ROWS = 45, 51, 52, 53    # mean wrench accumulator, 1.0 
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+def _lane_wrench(WK, q, j, alive, ds, e0, e1, e2):
+    """Wrench component j of the lane at q for the step with tables d_s = ds, e_s = (e0, e1, e2):
+    ext + (Tc u) d_s + (Tc z[0]) e_s; added to the lane's mean-wrench accumulator while the lane is alive (the
+    failing step's wrench counts in the mean, as when stepping one vehicle at a time; later ones not)."""
+    L = LANES
+    p = _RP + j * MAX_ORDER
+    tj = (WK[q + np.uint64((_REXT + j) * L)] + WK[q + np.uint64((_RQ + j) * L)] * ds
+          + WK[q + np.uint64(p * L)] * e0 + WK[q + np.uint64((p + 1) * L)] * e1 + WK[q + np.uint64((p + 2) * L)] * e2)
+    WK[q + np.uint64((_RTAU + j) * L)] += alive * tj
+    return tj
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _plant_block(b, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO, TAU, OK,
                  WK):
     """nsteps plant steps of the vehicles of block b with everything held (module docstring); FO / TAU are the
@@ -167,30 +180,12 @@ def _plant_block(b, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, d
                  WK[q + np.uint64(7 * L)], WK[q + np.uint64(8 * L)], WK[q + np.uint64(9 * L)],
                  WK[q + np.uint64(10 * L)], WK[q + np.uint64(11 * L)])
             vc = (WK[q + np.uint64(_RVC * L)], WK[q + np.uint64((_RVC + 1) * L)], WK[q + np.uint64((_RVC + 2) * L)])
-            t0 = (WK[q + np.uint64(_REXT * L)] + WK[q + np.uint64(_RQ * L)] * ds + WK[q + np.uint64(_RP * L)] * e0
-                  + WK[q + np.uint64((_RP + 1) * L)] * e1 + WK[q + np.uint64((_RP + 2) * L)] * e2)
-            t1 = (WK[q + np.uint64((_REXT + 1) * L)] + WK[q + np.uint64((_RQ + 1) * L)] * ds
-                  + WK[q + np.uint64((_RP + 3) * L)] * e0 + WK[q + np.uint64((_RP + 4) * L)] * e1
-                  + WK[q + np.uint64((_RP + 5) * L)] * e2)
-            t2 = (WK[q + np.uint64((_REXT + 2) * L)] + WK[q + np.uint64((_RQ + 2) * L)] * ds
-                  + WK[q + np.uint64((_RP + 6) * L)] * e0 + WK[q + np.uint64((_RP + 7) * L)] * e1
-                  + WK[q + np.uint64((_RP + 8) * L)] * e2)
-            t3 = (WK[q + np.uint64((_REXT + 3) * L)] + WK[q + np.uint64((_RQ + 3) * L)] * ds
-                  + WK[q + np.uint64((_RP + 9) * L)] * e0 + WK[q + np.uint64((_RP + 10) * L)] * e1
-                  + WK[q + np.uint64((_RP + 11) * L)] * e2)
-            t4 = (WK[q + np.uint64((_REXT + 4) * L)] + WK[q + np.uint64((_RQ + 4) * L)] * ds
-                  + WK[q + np.uint64((_RP + 12) * L)] * e0 + WK[q + np.uint64((_RP + 13) * L)] * e1
-                  + WK[q + np.uint64((_RP + 14) * L)] * e2)
-            t5 = (WK[q + np.uint64((_REXT + 5) * L)] + WK[q + np.uint64((_RQ + 5) * L)] * ds
-                  + WK[q + np.uint64((_RP + 15) * L)] * e0 + WK[q + np.uint64((_RP + 16) * L)] * e1
-                  + WK[q + np.uint64((_RP + 17) * L)] * e2)
-            # the failing step's wrench counts in the mean (as when stepping one vehicle at a time), later ones not
-            WK[q + np.uint64(_RTAU * L)] += alive * t0
-            WK[q + np.uint64((_RTAU + 1) * L)] += alive * t1
-            WK[q + np.uint64((_RTAU + 2) * L)] += alive * t2
-            WK[q + np.uint64((_RTAU + 3) * L)] += alive * t3
-            WK[q + np.uint64((_RTAU + 4) * L)] += alive * t4
-            WK[q + np.uint64((_RTAU + 5) * L)] += alive * t5
+            t0 = _lane_wrench(WK, q, 0, alive, ds, e0, e1, e2)
+            t1 = _lane_wrench(WK, q, 1, alive, ds, e0, e1, e2)
+            t2 = _lane_wrench(WK, q, 2, alive, ds, e0, e1, e2)
+            t3 = _lane_wrench(WK, q, 3, alive, ds, e0, e1, e2)
+            t4 = _lane_wrench(WK, q, 4, alive, ds, e0, e1, e2)
+            t5 = _lane_wrench(WK, q, 5, alive, ds, e0, e1, e2)
             ok, y = _rk4(x, (t0, t1, t2, t3, t4, t5), vc, dt, C)
             go = ok and alive != 0.0
             for i in range(12):
