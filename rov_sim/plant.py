@@ -32,6 +32,22 @@ from .vehicle import _FM, GimbalLockError, Vehicle, _rk4, consts_tuple
 
 
 
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+def _held_thruster_out(n, i, ui, s, last, nsteps, Z, A, beta, ecum, dcum, ZO, FO):
+    """Thruster i of vehicle n after s steps of the held static thrust ui (closed form, held_input_tables):
+    ZO = A_s z[0] + beta_s ui; FO = the mean force over steps 0 .. last, divided by the nsteps requested (a
+    frozen vehicle counts its steps until the failure)."""
+    m = Z.shape[2]
+    fi = dcum[last] * ui
+    for a in range(m):
+        fi += ecum[last, a] * Z[n, i, a]
+        acc = beta[s, a] * ui
+        for b in range(m):
+            acc += A[s, a, b] * Z[n, i, b]
+        ZO[n, i, a] = acc
+    FO[n, i] = fi / nsteps
+
+
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _plant_member(n, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum, Tc, C, XO, ZO, FO, TAU, W):
     """nsteps plant steps of vehicle n with everything held (module docstring); FO / TAU are the means over the
@@ -76,15 +92,7 @@ def _plant_member(n, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, 
         s += 1
     last = min(s, nsteps - 1)   # the steps whose forces count in the means: 0 .. last
     for i in range(nt):
-        ui = W[n, i]
-        fi = dcum[last] * ui
-        for a in range(m):
-            fi += ecum[last, a] * Z[n, i, a]
-            acc = beta[s, a] * ui
-            for b in range(m):
-                acc += A[s, a, b] * Z[n, i, b]
-            ZO[n, i, a] = acc
-        FO[n, i] = fi / nsteps  # mean over the steps requested (a frozen vehicle counts its steps until the failure)
+        _held_thruster_out(n, i, W[n, i], s, last, nsteps, Z, A, beta, ecum, dcum, ZO, FO)
     for i in range(12):
         XO[n, i] = xt[i]
     for j in range(6):
@@ -200,16 +208,9 @@ def _plant_block(b, X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, d
         alive = WK[o + np.uint64(_RALIVE * L + l)] != 0.0
         s = nsteps if alive else int(WK[o + np.uint64(_RFAIL * L + l)])
         last = min(s, nsteps - 1)   # the steps whose forces count in the means: 0 .. last
-        for i in range(nt):
-            ui = EFF[n, i] * static_thrust(min(1.0, max(-1.0, V[n, i])), c)
-            fi = dcum[last] * ui
-            for a in range(m):
-                fi += ecum[last, a] * Z[n, i, a]
-                acc = beta[s, a] * ui
-                for k in range(m):
-                    acc += A[s, a, k] * Z[n, i, k]
-                ZO[n, i, a] = acc
-            FO[n, i] = fi / nsteps  # mean over the steps requested (a frozen vehicle counts its steps until the failure)
+        for i in range(nt):         # (the static map again: cheaper than 8 more rows per lane)
+            _held_thruster_out(n, i, EFF[n, i] * static_thrust(min(1.0, max(-1.0, V[n, i])), c), s, last, nsteps,
+                               Z, A, beta, ecum, dcum, ZO, FO)
         for i in range(12):
             XO[n, i] = WK[o + np.uint64((_RX + i) * L + l)]
         for j in range(6):
