@@ -122,8 +122,7 @@ def main(argv=None):
         print(f"  {'':<{width}}  -> {total}")
     batched_total = full_wall if full_wall is not None else full_est
     speedup = single_total / batched_total
-    # the same ratio on process CPU time (all threads), which other processes' load inflates less than wall
-    # time; a parallel plant kernel counts both its threads, so this is the conservative figure
+    # the same ratio on process CPU time (all threads), which other processes' load inflates less than wall time
     batched_cpu = full_cpu / fres.evaluations if full_wall is not None else cpu / res.evaluations
     speedup_cpu = c1 / batched_cpu
     rel = np.max(np.abs(J1 - Jb) / np.maximum(np.abs(Jb), 1e-300))
