@@ -157,9 +157,10 @@ def _predict_kernel(x, tau, AdT, BdT, Ad, P, Qd, xo, Po):
 
 
 @njit(cache=True)
-def _update_kernel(x, P, idx, ang, R, z, xo, Po, nis):
-    """One measurement update (module docstring): gain from S = H P H^T + R, innovations (angles wrapped),
-    xo = x + innov K^T (yaw wrapped), nis, Joseph-form Po. z (N, k) or (1, k)."""
+def _update_kernel(x, P, idx, ang, R, z, xo, Po, innov_out, Sinv_out):
+    """One measurement update (module docstring): gain from S = H P H^T + R, innovations (angles wrapped, kept
+    in innov_out (N, k), with S^-1 in Sinv_out, for the NIS on demand), xo = x + innov K^T (yaw wrapped),
+    Joseph-form Po. z (N, k) or (1, k)."""
     N, n = x.shape
     k = idx.shape[0]
     S = np.empty((k, k))
@@ -181,24 +182,19 @@ def _update_kernel(x, P, idx, ang, R, z, xo, Po, nis):
             row = idx[c]
             for i in range(n):
                 KT[a, i] += s * P[row, i]
+    for a in range(k):
+        for c in range(k):
+            Sinv_out[a, c] = Sinv[a, c]
     common = z.shape[0] == 1
-    innov = np.empty(k)
     for b in range(N):
         r = 0 if common else b
         for a in range(k):
             e = z[r, a] - x[b, idx[a]]
-            innov[a] = _wrap(e) if ang[a] else e
-        q = 0.0
-        for a in range(k):
-            s = 0.0
-            for c in range(k):
-                s += Sinv[a, c] * innov[c]
-            q += s * innov[a]
-        nis[b] = q
+            innov_out[b, a] = _wrap(e) if ang[a] else e
         for i in range(n):
             xo[b, i] = x[b, i]
         for a in range(k):
-            e = innov[a]
+            e = innov_out[b, a]
             for i in range(n):
                 xo[b, i] += e * KT[a, i]
         xo[b, _YAW] = _wrap(xo[b, _YAW])
@@ -289,7 +285,7 @@ class KalmanFilter:
                 raise ValueError(f"KalmanFilter.reset: x0 must have shape (12,) or ({self.batch}, 12), got {x0.shape}")
             self.x[:] = x0
         self.P = self._P0.copy() if P0 is None else _as_cov(P0, 12, "P0 (initial covariance)")
-        self.nis = np.zeros(self.batch)
+        self.innovation, self._Sinv, self._nis = np.zeros((self.batch, 0)), np.zeros((0, 0)), np.zeros(self.batch)
         self.t = None   # time of the estimate for `fuse` [s]; its first call sets it
 
     def discretize(self, dt: float):
@@ -378,8 +374,8 @@ class KalmanFilter:
 
     def update(self, z, indices, R) -> np.ndarray:
         """Fuse one sensor: z (N, k), or (k,) / (1, k) common to the batch, measures states `indices` (k distinct
-        ints) with covariance R ((k, k) or (k,) variances). Returns x (N, 12); `.nis` holds each member's
-        normalised innovation."""
+        ints) with covariance R ((k, k) or (k,) variances). Returns x (N, 12); `.innovation` (N, k) holds each
+        member's innovation (angles wrapped) and `.nis` its normalised square."""
         idx, ang, R = self._measurement(indices, R)
         k = idx.size
         z = np.asarray(z, dtype=float)
@@ -390,10 +386,20 @@ class KalmanFilter:
                              f"indices {idx.tolist()}, got {z.shape}")
         x = np.empty((self.batch, 12))       # new arrays: callers may hold the previous x and P
         P = np.empty((12, 12))
-        nis = np.empty(self.batch)
-        _update_kernel(self.x, self.P, idx, ang, R, z, x, P, nis)
-        self.x, self.P, self.nis = x, P, nis
+        innov, Sinv = np.empty((self.batch, k)), np.empty((k, k))
+        _update_kernel(self.x, self.P, idx, ang, R, z, x, P, innov, Sinv)
+        self.x, self.P = x, P
+        self.innovation, self._Sinv, self._nis = innov, Sinv, None
         return x
+
+    @property
+    def nis(self) -> np.ndarray:
+        """Normalised innovation squared of the last update, per member: nu^T S^-1 nu (chi-square with k degrees
+        of freedom for a consistent filter). Computed when asked, not in every update: the tuner never reads it,
+        and it was a quarter of the update's per-member arithmetic."""
+        if self._nis is None:
+            self._nis = np.einsum("na,ab,nb->n", self.innovation, self._Sinv, self.innovation)
+        return self._nis
 
     def update_many(self, meas) -> np.ndarray:
         """Fuse measurements taken at the same time: `meas` a sequence of objects with .z, .indices, .R as in

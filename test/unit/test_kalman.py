@@ -60,6 +60,41 @@ def test_nees_is_consistent_with_known_noise(AB):
     assert abs(anees.mean() - 12.0) < 0.6
 
 
+def test_nis_is_chi_square_with_the_measurement_dimension(AB):
+    """The normalised innovation squared (computed on demand from the kept innovations) averages k, the
+    measurement's dimension, over members and steps when the filter's Q and R are the true noises (Bar-Shalom
+    et al. 2001, 5.4.2); a filter that believes both noises four times smaller than they are shows it (mean NIS
+    far above k, for every sensor)."""
+    A, B = AB
+    N, steps = 50, 120
+    Q = 0.01 * np.asarray(PAPER_Q)
+    Ad, _, Qd = KalmanFilter(A, B, Ts, Q=Q).discretize(Ts)   # the truth's noise
+    for scale, consistent in ((1.0, True), (0.25, False)):
+        kf = KalmanFilter(A, B, Ts, Q=scale * Q, P0=np.full(12, 0.01), batch=N)
+        Lq = np.linalg.cholesky(Qd)
+        rng = np.random.default_rng(2)
+        x = rng.standard_normal((N, 12)) * 0.1
+        nis = {idx: [] for idx, _ in SENSORS}
+        for k in range(steps):
+            x = x @ Ad.T + rng.standard_normal((N, 12)) @ Lq.T
+            kf.predict(np.zeros(6), Ts)
+            for idx, sd in SENSORS:
+                z = x[:, idx] + rng.standard_normal((N, len(idx))) * sd
+                kf.update(z, idx, scale * np.square(sd))
+                assert kf.innovation.shape == (N, len(idx))
+                if k >= 20:
+                    nis[idx].append(kf.nis)
+        for idx, vals in nis.items():
+            v = np.concatenate(vals)
+            lo, hi = chi2.ppf([0.0005, 0.9995], len(idx) * v.size) / v.size
+            if consistent:
+                assert lo < v.mean() < hi, f"sensor {idx}: mean NIS {v.mean():.3f} outside [{lo:.3f}, {hi:.3f}]"
+            else:
+                assert v.mean() > 1.5 * len(idx), f"sensor {idx}: mean NIS {v.mean():.3f} with Q and R four times small"
+    kf.reset()
+    assert np.array_equal(kf.nis, np.zeros(N))
+
+
 def test_sequential_fusion_equals_stacked_update(AB):
     A, B = AB
     rng = np.random.default_rng(2)
