@@ -39,6 +39,8 @@ import numpy as np
 from numba import njit
 from scipy.linalg import expm
 
+from .rowsum import ZERO12, axpy12, row12
+
 __all__ = ["KalmanFilter", "PAPER_Q", "van_loan"]
 
 # The paper's tuning, section "Simulation results": Q = diag([1,1,1,9,12,30,1,1,1,900,900,900]).
@@ -138,20 +140,17 @@ def _spd_inverse(S, out):
 @njit(cache=True)
 def _predict_kernel(x, tau, AdT, BdT, Ad, P, Qd, xo, Po):
     """xo = x Ad^T + tau Bd^T (tau (N, 6) or (1, 6)), yaw wrapped; Po = sym(Ad P Ad^T + Qd)."""
-    N, n = x.shape
+    N = x.shape[0]
     common = tau.shape[0] == 1
     for b in range(N):
         r = 0 if common else b
-        for i in range(n):
-            xo[b, i] = 0.0
-        for j in range(n):
-            v = x[b, j]
-            for i in range(n):
-                xo[b, i] += v * AdT[j, i]
+        acc = ZERO12                      # the 12 sums side by side in registers, each in order (rowsum)
+        for j in range(12):
+            acc = axpy12(acc, x[b, j], AdT, j)
         for j in range(tau.shape[1]):
-            v = tau[r, j]
-            for i in range(n):
-                xo[b, i] += v * BdT[j, i]
+            acc = axpy12(acc, tau[r, j], BdT, j)
+        for i in range(12):
+            xo[b, i] = acc[i]
         xo[b, _YAW] = _wrap(xo[b, _YAW])
     _sym_sandwich(Ad, P, AdT, Qd, Po)
 
@@ -191,12 +190,11 @@ def _update_kernel(x, P, idx, ang, R, z, xo, Po, innov_out, Sinv_out):
         for a in range(k):
             e = z[r, a] - x[b, idx[a]]
             innov_out[b, a] = _wrap(e) if ang[a] else e
-        for i in range(n):
-            xo[b, i] = x[b, i]
+        acc = row12(x, b)
         for a in range(k):
-            e = innov_out[b, a]
-            for i in range(n):
-                xo[b, i] += e * KT[a, i]
+            acc = axpy12(acc, innov_out[b, a], KT, a)
+        for i in range(12):
+            xo[b, i] = acc[i]
         xo[b, _YAW] = _wrap(xo[b, _YAW])
     # Joseph form: (I - K H) P (I - K H)^T + K R K^T
     IKH = np.eye(n)

@@ -59,6 +59,7 @@ from .attenuator import (PAPER_TIME_CONSTANTS, Attenuator, as_reference, attenua
                          wrap_angle)
 from .linear import C_ETA, zoh
 from .params import as_gain
+from .rowsum import ZERO6, ZERO12, axpy6, axpy12
 
 __all__ = ["L1Controller", "FORMS", "DEFAULT_Q_M", "PREDICTORS", "projection", "wrap", "lyapunov_P", "dc_gain", "starting_kg"]
 
@@ -101,22 +102,6 @@ def projection(theta, y, theta_max, eps):
     return out
 
 
-@njit(cache=True, inline="always")
-def _axpy6(acc, a, M, i):
-    """acc + a M[i, :6] for a 6-tuple: six independent sums that LLVM keeps in registers and packs into vectors
-    (one sum at a time, in scalars, each addition waited for the previous one: 2x slower, measured)."""
-    return (acc[0] + a * M[i, 0], acc[1] + a * M[i, 1], acc[2] + a * M[i, 2], acc[3] + a * M[i, 3],
-            acc[4] + a * M[i, 4], acc[5] + a * M[i, 5])
-
-
-@njit(cache=True, inline="always")
-def _axpy12r(acc, a, M, i):
-    """acc + a M[i, :12] for a 12-tuple (as _axpy6)."""
-    return (acc[0] + a * M[i, 0], acc[1] + a * M[i, 1], acc[2] + a * M[i, 2], acc[3] + a * M[i, 3],
-            acc[4] + a * M[i, 4], acc[5] + a * M[i, 5], acc[6] + a * M[i, 6], acc[7] + a * M[i, 7],
-            acc[8] + a * M[i, 8], acc[9] + a * M[i, 9], acc[10] + a * M[i, 10], acc[11] + a * M[i, 11])
-
-
 @njit(cache=True)
 def _l1_step(X, R, att, att_a, att_b, att_pt, xhat, sig, ua, kg, tsg, PB, mKT, PhiT, GT, tmax, eps, form, alpha,
              started, r1, att_new, xhat_new, sig_new, ua_new, xt_out, tau, ulqr, rffp):
@@ -145,11 +130,11 @@ def _l1_step(X, R, att, att_a, att_b, att_pt, xhat, sig, ua, kg, tsg, PB, mKT, P
                 e = wrap_angle(e)
                 xh[i] = xa[i] + e
             xt_out[n, i] = e
-        sy = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)   # y = x~ PB and u_lqr = x_a (-K^T): every element summed over i
-        su = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)   # in order, the six sums side by side in registers
+        sy = ZERO6   # y = x~ PB and u_lqr = x_a (-K^T): every element summed over i
+        su = ZERO6   # in order, the six sums side by side in registers
         for i in range(12):
-            sy = _axpy6(sy, xt_out[n, i], PB, i)
-            su = _axpy6(su, xa[i], mKT, i)
+            sy = axpy6(sy, xt_out[n, i], PB, i)
+            su = axpy6(su, xa[i], mKT, i)
         for j in range(6):
             y_[j] = sy[j]
             uq[j] = su[j]
@@ -172,11 +157,11 @@ def _l1_step(X, R, att, att_a, att_b, att_pt, xhat, sig, ua, kg, tsg, PB, mKT, P
             ulqr[n, j] = acc
             tau[n, j] = acc + u
             v[j] = u + s
-        acc = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        acc = ZERO12
         for k in range(12):     # x^+ = x^ Phi^T + v G^T: each element summed in order (k, then j), side by side
-            acc = _axpy12r(acc, xh[k], PhiT, k)
+            acc = axpy12(acc, xh[k], PhiT, k)
         for j in range(6):
-            acc = _axpy12r(acc, v[j], GT, j)
+            acc = axpy12(acc, v[j], GT, j)
         for i in range(12):
             xhat_new[n, i] = acc[i]
 
