@@ -37,6 +37,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from rov_sim.kernel_args import kernel_array
 from rov_sim.params import VehicleParams, load_vehicle
 from rov_sim.thrusters import ThrusterModel, inverse_map, inverse_thrust_many, static_thrust
 
@@ -282,8 +283,8 @@ class ThrusterAllocator:
         if M not in (1, N):
             raise ValueError(f"failure mask has {M} rows but tau has batch {N}")
         if self._bounds_for != N:
-            hi = np.ascontiguousarray(np.broadcast_to(self._hi_rows, (N, self.n)))
-            self._HI, self._LO = hi, np.ascontiguousarray(-hi)
+            hi = kernel_array(np.broadcast_to(self._hi_rows, (N, self.n)))   # writable: one kernel type
+            self._HI, self._LO = hi, -hi
             self._bounds_for = N
         return self._LO, self._HI
 
@@ -292,7 +293,7 @@ class ThrusterAllocator:
         """Allocate body wrenches tau (N, 6) or (6,) [N, N m]; returns arrays with the same leading shape."""
         tau = np.asarray(tau, dtype=float)
         if tau.ndim == 2 and tau.shape[1] == 6:
-            TAU = tau if tau.flags.c_contiguous else np.ascontiguousarray(tau)
+            TAU = kernel_array(tau)
         elif tau.shape == (6,):
             TAU = tau.reshape(1, 6)
         else:

@@ -20,6 +20,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from rov_sim.kernel_args import kernel_array
+
 __all__ = ["Attenuator", "PAPER_TIME_CONSTANTS", "attenuate_member", "wrap_angle"]
 
 # Eq. (6): 0.05/0.1 = 0.5 s for x, y, z and 0.4/0.1 = 4 s for phi, theta, psi.
@@ -56,13 +58,14 @@ def _attenuate(state, r, a, b, passthrough, r1, state_new):
 
 
 def as_reference(r, batch, who):
-    """(6,) or (N, 6) reference -> contiguous (1, 6) or (N, 6) float array, with a clear error otherwise."""
+    """(6,) or (N, 6) reference -> contiguous, writable (1, 6) or (N, 6) float array (rov_sim.kernel_args), with
+    a clear error otherwise."""
     r = np.asarray(r, dtype=float)
     if r.ndim == 1:
         r = r[None, :]
     if r.ndim != 2 or r.shape[1] != 6 or r.shape[0] not in (1, batch):
         raise ValueError(f"{who}: reference must have shape (6,) or ({batch}, 6), got {np.shape(r)}")
-    return np.ascontiguousarray(r)
+    return kernel_array(r)
 
 
 class Attenuator:

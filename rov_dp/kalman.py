@@ -39,6 +39,8 @@ import numpy as np
 from numba import njit
 from scipy.linalg import expm
 
+from rov_sim.kernel_args import kernel_array
+
 from .rowsum import ZERO12, axpy12, row12
 
 __all__ = ["KalmanFilter", "PAPER_Q", "van_loan"]
@@ -314,7 +316,7 @@ class KalmanFilter:
             raise ValueError(f"KalmanFilter.predict: dt must be >= 0, got {dt!r}")
         if dt == 0.0:
             return self.x
-        tau = np.asarray(tau, dtype=float)
+        tau = kernel_array(tau)
         if tau.shape == (6,):
             tau = tau.reshape(1, 6)
         elif tau.shape != (self.batch, 6):
@@ -368,7 +370,7 @@ class KalmanFilter:
         except np.linalg.LinAlgError:
             raise ValueError(f"KalmanFilter.update: R for indices {idx.tolist()} is not positive definite") from None
         ang = np.isin(idx, ANGLE_STATES)
-        return np.ascontiguousarray(idx, dtype=np.intp), ang, np.ascontiguousarray(Rm)
+        return kernel_array(idx, np.intp), ang, np.ascontiguousarray(Rm)   # a sensor's idx is write-protected
 
     def update(self, z, indices, R) -> np.ndarray:
         """Fuse one sensor: z (N, k), or (k,) / (1, k) common to the batch, measures states `indices` (k distinct
@@ -376,7 +378,7 @@ class KalmanFilter:
         member's innovation (angles wrapped) and `.nis` its normalised square."""
         idx, ang, R = self._measurement(indices, R)
         k = idx.size
-        z = np.asarray(z, dtype=float)
+        z = kernel_array(z)
         if z.shape == (k,):
             z = z.reshape(1, k)
         elif z.shape != (self.batch, k) and z.shape != (1, k):

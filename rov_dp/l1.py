@@ -55,6 +55,8 @@ import numpy as np
 from numba import njit
 from scipy.linalg import solve_continuous_lyapunov
 
+from rov_sim.kernel_args import kernel_array
+
 from .attenuator import (PAPER_TIME_CONSTANTS, Attenuator, as_reference, attenuate_member, time_constants_from_params,
                          wrap_angle)
 from .linear import C_ETA, zoh
@@ -431,7 +433,7 @@ class L1Controller:
         X = np.asarray(x_f, dtype=float)
         if X.shape != (self.batch, 12):
             raise ValueError(f"L1Controller.update: x_f must have shape ({self.batch}, 12), got {X.shape}")
-        X = np.ascontiguousarray(X)
+        X = kernel_array(X)
         R = as_reference(r, self.batch, "L1Controller.update")
         att = self.attenuator
         N = self.batch

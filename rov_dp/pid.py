@@ -43,6 +43,7 @@ import numpy as np
 from numba import njit
 
 from rov_sim.gnc import GIMBAL_COS_TOL
+from rov_sim.kernel_args import kernel_array
 
 from .attenuator import PAPER_TIME_CONSTANTS, Attenuator, time_constants_from_params
 from .params import as_gain
@@ -259,7 +260,7 @@ class PIDController:
         parts = np.empty((3, self.batch, 6))
         tau = np.empty((self.batch, 6))
         lim = self.tau_limit if self.anti_windup else _NO_LIMIT
-        _pid_step(np.ascontiguousarray(x_f[:, :6]), np.ascontiguousarray(r1), self.P, self._h, self._a,
+        _pid_step(kernel_array(x_f[:, :6]), kernel_array(r1), self.P, self._h, self._a,
                   self._c, lim, self.anti_windup, first, self.integral, self.deriv, self.e_prev, parts, tau)
         self.r_1 = r1
         self.diagnostics = {"p": parts[0], "i": parts[1], "d": parts[2], "r_1": r1}

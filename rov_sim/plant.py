@@ -229,10 +229,11 @@ def _plant_batch(X, Z, V, VC, EXT, EFF, dt, nsteps, c, A, beta, e, d, ecum, dcum
 
 
 def _batch_array(a, shape, buf):
-    """a as a C-contiguous float64 array of `shape`: a itself when it already is one, else broadcast into the
-    preallocated buf (a (3,) current or (8,) efficiency is copied row by row: no broadcast_to/ascontiguousarray,
-    which cost ~10 us a call)."""
-    if isinstance(a, np.ndarray) and a.shape == shape and a.dtype == np.float64 and a.flags.c_contiguous:
+    """a as a C-contiguous, writable float64 array of `shape` (rov_sim.kernel_args: one kernel type): a itself
+    when it already is one, else broadcast into the preallocated buf (a (3,) current or (8,) efficiency is copied
+    row by row: no broadcast_to/ascontiguousarray, which cost ~10 us a call)."""
+    if (isinstance(a, np.ndarray) and a.shape == shape and a.dtype == np.float64 and a.flags.c_contiguous
+            and a.flags.writeable):
         return a
     buf[...] = a
     return buf

@@ -39,6 +39,7 @@ import numpy as np
 from numba import njit
 
 from .config import ConfigError, config_path, load_yaml
+from .kernel_args import kernel_array
 
 P_ATM = 101325.0  # Pa, standard atmosphere (ISO 2533) at the surface
 
@@ -320,7 +321,7 @@ class SensorSuite:
         return out
 
     def _checked(self, x_true):
-        x = np.asarray(x_true, dtype=float)
+        x = kernel_array(x_true)   # a write-protected truth (a scenario's x0) would compile _measure twice
         if x.shape != (self.batch, 12):
             raise ValueError(f"x_true must have shape ({self.batch}, 12), got {x.shape}")
         return x

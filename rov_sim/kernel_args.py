@@ -1,0 +1,21 @@
+"""The arrays handed to the numba kernels: C-contiguous and writable, so that each kernel compiles once.
+
+numba compiles one specialisation per argument type, and a read-only array is a type of its own. The
+write-protected arrays this package hands out on purpose (a scenario's x0 and set-points, a current's velocity,
+a sensor's indices and R, a broadcast failure mask) made a second copy of several kernels: the plant's took
+~40 s more of compilation on a fresh machine, and a node whose warm-up happened to use the other type loaded
+the second copy in its first control step (a 70-100 ms latency spike). Every kernel call site passes such
+inputs through `kernel_array`; test_kernel_args checks it."""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["kernel_array"]
+
+
+def kernel_array(a, dtype=np.float64) -> np.ndarray:
+    """a as a C-contiguous, writable array of `dtype`: a itself when it already is one (no copy), else a copy."""
+    a = np.asarray(a, dtype=dtype)
+    if a.flags.c_contiguous and a.flags.writeable:
+        return a
+    return np.array(a, dtype=dtype, order="C")
