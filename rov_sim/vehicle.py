@@ -209,6 +209,7 @@ def _t12(a):
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _deriv_batch(X, TAU, VC, C, OUT, OK):
+    C = consts_tuple(C)   # _f typed as in the plant's kernel: one compilation of it, not two
     for n in range(X.shape[0]):
         t, v = TAU[n], VC[n]
         ok, d = _f(_t12(X[n]), (t[0], t[1], t[2], t[3], t[4], t[5]), (v[0], v[1], v[2]), C)
@@ -219,6 +220,7 @@ def _deriv_batch(X, TAU, VC, C, OUT, OK):
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _rk4_batch(X, TAU, VC, dt, C, OUT, OK):
+    C = consts_tuple(C)
     for n in range(X.shape[0]):
         t, v = TAU[n], VC[n]
         ok, y = _rk4(_t12(X[n]), (t[0], t[1], t[2], t[3], t[4], t[5]), (v[0], v[1], v[2]), dt, C)
