@@ -97,8 +97,12 @@ class Guard:
         return value
 
     def reject(self, topic: str, reason: str) -> None:
-        """Count (and log, rate-limited) a rejection or correction of a message on topic."""
-        key = rio.relative_topic(topic, TOPIC_KEYS)
+        """Count (and log, rate-limited) a rejection or correction of a message on topic (a topic outside the
+        contract is counted under its own name: reporting a bad message must not raise)."""
+        try:
+            key = rio.relative_topic(topic, TOPIC_KEYS)
+        except KeyError:
+            key = topic
         line = self.counter.record(key, reason)
         if line and va.reason_code(reason) in va.CORRECTIONS:
             self.node.get_logger().info(line)

@@ -69,6 +69,8 @@ def test_topics_under_any_namespace_are_checked_and_counted_by_their_key():
         g.reject("/fleet/auv_7/sensors/depth", "undecodable: truncated")
         assert g.counter.accepted == {"reference": 4}
         assert g.counter.counts == {("sensors/imu", "empty_frame_id"): 1, ("sensors/depth", "undecodable"): 1}
+        g.reject("/rov/diagnostics/extra", "undecodable: truncated")   # outside the contract: counted, no raise
+        assert g.counter.counts[("/rov/diagnostics/extra", "undecodable")] == 1
         node.destroy_node()
     finally:
         rclpy.shutdown()
