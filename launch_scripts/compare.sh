@@ -10,6 +10,7 @@
 # (config/controller.yaml pid.control_period, 5 ms: Table 2's gains are unstable at 0.1 s), so its lockstep run
 # has 20x more steps than the L1 run. --l1-params loads a params file into the L1 controller (e.g. the GA-tuned
 # config/controller_l1_tuned.yaml); without it L1 starts from the DC-gain-inverse Kg. Ctrl-C stops the run in progress (run.sh tears its graph down) and exits.
+{   # the whole script is parsed before it runs: editing this file cannot derail a run in progress
 set -uo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd -P)"
 ROOT="$(cd "$HERE/.." && pwd -P)"
@@ -41,3 +42,4 @@ done
 RD="rov-dp"; [[ -x "$ROOT/.venv/bin/rov-dp" ]] && RD="$ROOT/.venv/bin/rov-dp"
 "$RD" compare "$out/l1" "$out/pid" --names "$l1_name" PID --out "$out/report" | tee "$out/report.txt"
 exit "${PIPESTATUS[0]}"
+}

@@ -27,6 +27,7 @@
 # pids (node name and process id, while it runs).
 # The PID's control period (Table 2 is unstable at 0.1 s) comes from config/controller.yaml pid.control_period
 # and is passed to the plant, sensors, scenario and Kalman filter, so every node runs on the same grid.
+{   # the whole script is parsed before it runs: editing this file cannot derail a run in progress
 set -uo pipefail
 
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd -P)"
@@ -276,3 +277,4 @@ done
 } > "$out/run.yaml"
 echo "run.sh: $reason; wall ${wall} s; status $status"
 exit $status
+}

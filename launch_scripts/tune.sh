@@ -8,6 +8,7 @@
 #
 # DIR/ afterwards: tuned.yaml (+ tuned.png convergence plot, tune.log), untuned/ and tuned/ (run folders of
 # run.sh: bag, params, logs), report/ (rov-dp compare: report.md, figures, summaries.json).
+{   # the whole script is parsed before it runs: editing this file cannot derail a run in progress
 set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd -P)"
 ROOT="$(cd "$HERE/.." && pwd -P)"
@@ -49,3 +50,4 @@ echo "tune.sh: validating through the graph: tuned run ..."
 "$HERE/run.sh" "${run[@]}" --params-file "controller=$out/tuned.yaml" --out "$out/tuned"
 rov-dp compare "$out/untuned" "$out/tuned" --names untuned tuned --out "$out/report"
 echo "tune.sh: report in $out/report/report.md"
+}
