@@ -21,7 +21,7 @@ import struct
 
 import numpy as np
 
-__all__ = ["SCHEMAS", "PLAIN", "CdrError", "encode", "decode", "plain", "is_plain"]
+__all__ = ["SCHEMAS", "PLAIN", "CdrError", "encode", "decode", "plain", "is_plain", "prepare"]
 
 ENCAPSULATION = b"\x00\x01\x00\x00"   # CDR_LE, no options
 _SIZE = {"i4": 4, "u4": 4, "u1": 1, "f8": 8}
@@ -309,6 +309,15 @@ PARTS = {"builtin_interfaces/msg/Time": TIME, "std_msgs/msg/Header": HEADER, "ge
          "diagnostic_msgs/msg/DiagnosticStatus": DIAGNOSTIC_STATUS}
 # named before the top-level types so nested fields get these classes (Point shares Vector3's layout and class)
 PLAIN = {t: _class(s, t.rsplit("/", 1)[-1]) for t, s in {**PARTS, **SCHEMAS}.items()}
+
+
+def prepare(type_name: str | None = None) -> None:
+    """Generate the codecs of a type of SCHEMAS now (all of them without a name; ~1 ms a codec) instead of at its
+    first message: a node does it for its topics before it announces them, so its first step pays nothing."""
+    for name in (SCHEMAS if type_name is None else (type_name,)):
+        if name in SCHEMAS:
+            _decoder(SCHEMAS[name])
+            _encoder(SCHEMAS[name])
 
 
 def plain(type_name: str, **fields):

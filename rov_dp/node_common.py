@@ -238,6 +238,7 @@ class RovNode(Node):
 
     def pub(self, topic: str, mode: str):
         """A publisher of a TOPICS topic with the mode's QoS; it takes rclpy or plain (rov_dp.cdr) messages."""
+        cdr.prepare(TOPICS[_key(topic)][0])   # the codec now, not in the first step
         return WirePublisher(self.create_publisher(msg_class(TOPICS[_key(topic)][0]), topic, qos(_key(topic), mode)))
 
     def sub(self, topic: str, mode: str, callback, raw: bool = False):
@@ -246,6 +247,7 @@ class RovNode(Node):
         deserialisation); raw=True passes the bytes on. Bytes that do not decode are counted and logged as
         `undecodable` (rate-limited, like the guard's rejections) and dropped."""
         type_name = TOPICS[_key(topic)][0]
+        cdr.prepare(type_name)   # the codec now, not in the first step
 
         def cb(data):
             self.activity += 1

@@ -110,6 +110,8 @@ def warm_up() -> None:
     for name in PRELOADED:
         importlib.import_module(name)
     _message_types()
+    from rov_dp import cdr
+    cdr.prepare()   # every codec once here (~20 ms), inherited by every node
     # numba's CPU target (LLVM) is set up once here; each node then loads only its own cached kernels, in
     # parallel with the others (measured: 4.6-5.2 s to the first command, against 5.2-5.3 s when this process
     # also ran a short offline loop to load every kernel, serially, before the first fork)

@@ -112,3 +112,14 @@ def _same(a, b) -> bool:
             if xa.shape != ya.shape or not np.array_equal(xa, ya, equal_nan=True):
                 return False
     return True
+
+
+def test_prepare_generates_the_codecs_before_the_first_message():
+    """Nodes generate their topics' codecs when they create the endpoints, not in the first step (~1 ms each)."""
+    name = "geometry_msgs/msg/WrenchStamped"
+    schema = cdr.SCHEMAS[name]
+    cdr._DECODERS.pop(schema, None)
+    cdr._ENCODERS.pop(schema, None)
+    cdr.prepare(name)
+    assert schema in cdr._DECODERS and schema in cdr._ENCODERS
+    cdr.prepare("std_msgs/msg/String")   # a type rov_dp does not encode itself: nothing to prepare, no error
