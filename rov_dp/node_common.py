@@ -334,12 +334,12 @@ def run(make_node: Callable[[], RovNode | list], args=None, drain_s: float = 0.2
         nodes = list(made) if isinstance(made, (list, tuple)) else [made]
     except (StartupError, ValueError, OSError) as e:
         print(f"[{_exe()}] refusing to start: {e}", file=sys.stderr, flush=True)
-        _close(nodes)
+        _close(nodes, 2)
         return 2
     except Exception:  # noqa: BLE001 - a bug, not a bad parameter: show where
         import traceback
         traceback.print_exc()
-        _close(nodes)
+        _close(nodes, 1)
         return 1
     for node in nodes:
         dump_parameters(node)
@@ -381,7 +381,7 @@ def run(make_node: Callable[[], RovNode | list], args=None, drain_s: float = 0.2
         traceback.print_exc()
         code = 1
     finally:
-        _close(nodes)
+        _close(nodes, code)
     return code
 
 
@@ -413,13 +413,43 @@ def _rescue(nodes) -> None:
                 sub.callback(got[0])
 
 
-def _close(nodes):
+TEARDOWN_S = 5.0   # the middleware's own teardown gets this long, then the process exits with its status anyway
+
+
+def _close(nodes, code: int = 0, bound_s: float = TEARDOWN_S) -> None:
+    """Close the nodes' resources (the recorder's bag), then destroy them and shut rclpy down, within bound_s.
+
+    rclpy with Fast DDS can deadlock while destroying endpoints (threads waiting on each other's futexes:
+    ros2/rclpy#944, the workaround in ros2/rclpy PR 456); here one node of ~100 run.sh runs hung so, and run.sh's
+    watchdog SIGKILLed it 20 s later, failing a run whose work was complete. Everything that matters is done
+    before the destruction starts, so when it takes longer than bound_s the process exits with `code`."""
+    import os
+    import threading
+    error = None
     for node in nodes:
         try:
             node.close()
-        finally:
+        except Exception as e:  # noqa: BLE001 - the others still close; the first error is raised below
+            error = error or e
+
+    def give_up():
+        sys.stderr.write(f"[{_exe()}] the middleware's teardown did not finish in {bound_s:g} s: exiting with "
+                         f"status {code}\n")
+        sys.stderr.flush()
+        sys.stdout.flush()
+        os._exit(code)
+
+    timer = threading.Timer(bound_s, give_up)
+    timer.daemon = True
+    timer.start()
+    try:
+        for node in nodes:
             node.destroy_node()
-    rclpy.try_shutdown()
+        rclpy.try_shutdown()
+    finally:
+        timer.cancel()
+    if error is not None:
+        raise error
 
 
 def dump_parameters(node: Node, directory: str | None = None) -> str | None:
