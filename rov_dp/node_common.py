@@ -420,9 +420,10 @@ def _close(nodes, code: int = 0, bound_s: float = TEARDOWN_S) -> None:
     """Close the nodes' resources (the recorder's bag), then destroy them and shut rclpy down, within bound_s.
 
     rclpy with Fast DDS can deadlock while destroying endpoints (threads waiting on each other's futexes:
-    ros2/rclpy#944, the workaround in ros2/rclpy PR 456); here one node of ~100 run.sh runs hung so, and run.sh's
-    watchdog SIGKILLed it 20 s later, failing a run whose work was complete. Everything that matters is done
-    before the destruction starts, so when it takes longer than bound_s the process exits with `code`."""
+    ros2/rclpy#944, the workaround in ros2/rclpy PR 456). Here one node in ~100 run.sh runs did not exit after
+    SIGINT (where it hung was not caught; this is the unbounded step that was left) and run.sh's watchdog
+    SIGKILLed it 20 s later, failing a run whose work was complete. Everything that matters is done before the
+    destruction starts, so when it takes longer than bound_s the process exits with `code`."""
     import os
     import threading
     error = None
