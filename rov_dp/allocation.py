@@ -295,7 +295,7 @@ class ThrusterAllocator:
         if tau.ndim == 2 and tau.shape[1] == 6:
             TAU = kernel_array(tau)
         elif tau.shape == (6,):
-            TAU = tau.reshape(1, 6)
+            TAU = kernel_array(tau.reshape(1, 6))
         else:
             raise ValueError(f"tau must have shape (6,) or (N, 6), got {tau.shape}")
         N, nt = TAU.shape[0], self.n

@@ -112,8 +112,6 @@ def _l1_step(X, R, att, att_a, att_b, att_pt, xhat, sig, ua, kg, tsg, PB, mKT, P
     xa = np.empty(12)
     xh = np.empty(12)
     v = np.empty(6)
-    y_ = np.empty(6)
-    uq = np.empty(6)
     for n in range(N):
         rn = n if R.shape[0] > 1 else 0
         kn = n if kg.shape[0] > 1 else 0
@@ -138,10 +136,7 @@ def _l1_step(X, R, att, att_a, att_b, att_pt, xhat, sig, ua, kg, tsg, PB, mKT, P
             sy = axpy6(sy, xt_out[n, i], PB, i)
             su = axpy6(su, xa[i], mKT, i)
         for j in range(6):
-            y_[j] = sy[j]
-            uq[j] = su[j]
-        for j in range(6):
-            y = y_[j]
+            y = sy[j]
             s = sig[n, j]
             s = s + tsg[gn, j] * _proj1(s, y, tmax[j], eps[j])
             s = min(max(s, -tmax[j]), tmax[j])
@@ -155,7 +150,7 @@ def _l1_step(X, R, att, att_a, att_b, att_pt, xhat, sig, ua, kg, tsg, PB, mKT, P
             else:
                 u = alpha * ua[n, j] + (1.0 - alpha) * (rf - s)
             ua_new[n, j] = u
-            acc = uq[j]
+            acc = su[j]
             ulqr[n, j] = acc
             tau[n, j] = acc + u
             v[j] = u + s

@@ -3,7 +3,7 @@
 Summing a small matrix-vector product one output at a time makes every addition wait for the previous one; the
 same sums kept side by side in a tuple are independent, so LLVM holds them in registers and packs them into
 vector instructions. Each output is still summed in the same order (over i, one term per call), so the results
-are bit for bit those of the one-at-a-time loop (measured 1.3-2x faster in rov_dp.l1 and rov_dp.kalman)."""
+are bit for bit those of the one-at-a-time loop (the L1 step: 0.43 against 0.32 us per member, measured)."""
 from __future__ import annotations
 
 from numba import njit

@@ -10,12 +10,16 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["kernel_array"]
+__all__ = ["is_kernel_array", "kernel_array"]
+
+
+def is_kernel_array(a, dtype=np.float64) -> bool:
+    """a is already what a kernel is given: a C-contiguous, writable ndarray of `dtype`."""
+    return isinstance(a, np.ndarray) and a.dtype == dtype and a.flags.c_contiguous and a.flags.writeable
 
 
 def kernel_array(a, dtype=np.float64) -> np.ndarray:
     """a as a C-contiguous, writable array of `dtype`: a itself when it already is one (no copy), else a copy."""
-    a = np.asarray(a, dtype=dtype)
-    if a.flags.c_contiguous and a.flags.writeable:
+    if is_kernel_array(a, dtype):
         return a
     return np.array(a, dtype=dtype, order="C")

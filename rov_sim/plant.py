@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .kernel_args import is_kernel_array
 from .params import VehicleParams, load_vehicle
 from .thrusters import ThrusterModel, static_thrust
 from .vehicle import _FM, GimbalLockError, Vehicle, _rk4, consts_tuple
@@ -232,8 +233,7 @@ def _batch_array(a, shape, buf):
     """a as a C-contiguous, writable float64 array of `shape` (rov_sim.kernel_args: one kernel type): a itself
     when it already is one, else broadcast into the preallocated buf (a (3,) current or (8,) efficiency is copied
     row by row: no broadcast_to/ascontiguousarray, which cost ~10 us a call)."""
-    if (isinstance(a, np.ndarray) and a.shape == shape and a.dtype == np.float64 and a.flags.c_contiguous
-            and a.flags.writeable):
+    if is_kernel_array(a) and a.shape == shape:
         return a
     buf[...] = a
     return buf
