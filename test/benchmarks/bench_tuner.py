@@ -19,6 +19,12 @@ per-episode wall times from the same few seconds, and the min / median / max of 
 speed drifts between the two halves of the run above by as much as the target's margin; the pairs see the same
 machine. (The GA's own bookkeeping, ~4 % of a generation, is outside the pairs.)
 
+Kernels: this process asks numba for 512-bit vectors where the CPU has AVX-512 (rov_sim.simd, as `rov-dp tune`
+does; ROV_DP_WIDE_VECTORS=0 to run it without), and the single-vehicle episodes run in a child process with the
+default target, as a node runs them: each side as it is run in use (the wide target makes a single-vehicle
+episode 4-6 % slower, rov_sim.simd; the same episodes in this process are printed too, not used for the ratio).
+Parent and child alternate, so one of them always idles.
+
 Targets: 50 generations <= 60 s wall (<= ~1.1 s per generation of 50 episodes), batching >= 20x faster than one
 at a time. The machine is shared (2 cores): each figure is the best of --repeat runs, the load average is printed,
 and so is the process CPU time, which other processes' load inflates less than wall time (the speed-up is printed
@@ -29,12 +35,19 @@ on both).
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
+import sys
 import time
 
 import numpy as np
 
-from rov_dp.tuning import Tuning, tune
+from rov_sim.simd import wide_vectors
+
+WIDE = wide_vectors() if __name__ == "__main__" and "--single-server" not in sys.argv else (False, "child")
+
+from rov_dp.tuning import Tuning, tune  # noqa: E402  (after the kernels' target is chosen)
 
 POPULATION, GENERATIONS = 50, 50
 TARGET_FULL_S, TARGET_SPEEDUP = 60.0, 20.0
@@ -44,6 +57,13 @@ def _timed(fn):
     w0, c0 = time.perf_counter(), time.process_time()
     out = fn()
     return out, time.perf_counter() - w0, time.process_time() - c0
+
+
+def _problem():
+    """The benchmark's tuning problem and its fixed sample of genes (the same in parent and child)."""
+    tu = Tuning(duration=60)
+    rng = np.random.default_rng(0)
+    return tu, tu.lower + rng.uniform(size=(POPULATION, tu.start.size)) * (tu.upper - tu.lower)
 
 
 def batched(tu: Tuning, generations: int, repeat: int):
@@ -56,15 +76,57 @@ def batched(tu: Tuning, generations: int, repeat: int):
     return best
 
 
-def singles(tu: Tuning, X: np.ndarray, repeat: int):
-    """Best-of-repeat per-episode (wall, cpu) of the rows of X run one at a time (batch 1), and their J."""
+def run_singles(tu: Tuning, X: np.ndarray, rows) -> dict:
+    """Rows of X run one at a time (batch 1): per-episode wall and CPU times and J."""
+    wall, cpu, J = [], [], []
+    for i in rows:
+        w0, c0 = time.perf_counter(), time.process_time()
+        J.append(float(tu.cost(X[i:i + 1])[0]))
+        wall.append(time.perf_counter() - w0)
+        cpu.append(time.process_time() - c0)
+    return {"wall": wall, "cpu": cpu, "J": J}
+
+
+def single_server() -> None:
+    """Child mode: run the single-vehicle episodes the parent asks for (a JSON list of rows per line)."""
+    from rov_sim.simd import wide_vectors_active
+    t0 = time.perf_counter()
+    tu, warm = _problem()
+    tu.cost(warm[:1])
+    print(json.dumps({"warm_s": time.perf_counter() - t0, "wide": wide_vectors_active()}), flush=True)
+    for line in sys.stdin:
+        print(json.dumps(run_singles(tu, warm, json.loads(line))), flush=True)
+
+
+class SingleLoop:
+    """The single-vehicle loop in a child process with numba's default target, as a node runs it."""
+
+    def __init__(self):
+        env = dict(os.environ, ROV_DP_WIDE_VECTORS="0")
+        if WIDE[0]:
+            env.pop("NUMBA_CPU_FEATURES", None)      # ours (rov_sim.simd), not the user's
+        self.proc = subprocess.Popen([sys.executable, os.path.abspath(__file__), "--single-server"], env=env,
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        self.info = json.loads(self.proc.stdout.readline())
+
+    def run(self, rows) -> dict:
+        self.proc.stdin.write(json.dumps([int(r) for r in rows]) + "\n")
+        self.proc.stdin.flush()
+        return json.loads(self.proc.stdout.readline())
+
+    def close(self):
+        self.proc.stdin.close()
+        self.proc.wait(timeout=30)
+
+
+def best_singles(run, rows, repeat: int):
+    """Best-of-repeat per-episode (wall, cpu) of the rows run one at a time, and their J."""
     best_w = best_c = np.inf
     J = None
     for _ in range(repeat):
-        w0, c0 = time.perf_counter(), time.process_time()
-        J = np.array([tu.cost(X[i:i + 1])[0] for i in range(X.shape[0])])
-        best_w = min(best_w, (time.perf_counter() - w0) / X.shape[0])
-        best_c = min(best_c, (time.process_time() - c0) / X.shape[0])
+        r = run(rows)
+        best_w, best_c = min(best_w, float(np.mean(r["wall"]))), min(best_c, float(np.mean(r["cpu"])))
+        J = np.array(r["J"])
     return best_w, best_c, J
 
 
@@ -76,19 +138,24 @@ def main(argv=None):
     ap.add_argument("--full", action="store_true", help="also run the full 50 generations (~1 min)")
     ap.add_argument("--pairs", type=int, default=7, help="paired batched/single measurements (default 7)")
     ap.add_argument("--pair-singles", type=int, default=2, help="single episodes per pair (default 2)")
+    ap.add_argument("--single-server", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
+    if a.single_server:
+        return single_server()
     if min(a.generations, a.singles, a.repeat, a.pairs, a.pair_singles) < 1:
         ap.error("--generations, --singles, --repeat, --pairs and --pair-singles must be >= 1")
 
-    tu = Tuning(duration=60)
     t0 = time.perf_counter()
-    rng = np.random.default_rng(0)
-    warm = tu.lower + rng.uniform(size=(POPULATION, tu.start.size)) * (tu.upper - tu.lower)
+    single = SingleLoop()
+    tu, warm = _problem()
     tu.cost(warm)                                    # compile / load the numba caches, build the setups
     tu.cost(warm[: POPULATION - 3])                  # the offspring batch size (population - elites)
     tu.cost(warm[:1])
+    tune(tu, population=8, generations=1, seed=0)    # pymoo's own lazy imports (~0.45 s), once per process
     print(f"warm-up (numba cache load, setups): {time.perf_counter() - t0:.1f} s; "
           f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    print(f"kernels: batched side {WIDE[1] if WIDE[0] else '256-bit vectors (' + WIDE[1] + ')'}; single-vehicle "
+          f"side in a child process with the default target ({'512' if single.info['wide'] else '256'}-bit)")
 
     wall, cpu, res = batched(tu, a.generations, a.repeat)
     gens = max(1, res.generations)
@@ -108,13 +175,14 @@ def main(argv=None):
                      f"J = {fres.cost:.4g}", f"50 generations: {full_wall:.1f} s wall ({full_cpu:.1f} s CPU, "
                      "measured)"))
 
-    X = warm[: a.singles]
-    w1, c1, J1 = singles(tu, X, a.repeat)
+    sample = range(a.singles)
+    w1, c1, J1 = best_singles(single.run, sample, a.repeat)
+    wp, cp, _ = best_singles(lambda r: run_singles(tu, warm, r), sample, 1)
     Jb = tu.cost(warm)[: a.singles]
     single_total = w1 * evals_full
     rows.append(("one at a time, batch 1", f"{a.singles} episodes measured: {w1 * 1e3:.0f} ms/episode wall "
-                 f"({c1 * 1e3:.0f} ms CPU)", f"{evals_full:.0f} episodes: {single_total:.0f} s "
-                 "(extrapolated from the sample)"))
+                 f"({c1 * 1e3:.0f} ms CPU) in the default-target child; {wp * 1e3:.0f} ms in this process",
+                 f"{evals_full:.0f} episodes: {single_total:.0f} s (extrapolated from the child's sample)"))
     width = max(len(r[0]) for r in rows)
     print()
     for name, measured, total in rows:
@@ -127,33 +195,32 @@ def main(argv=None):
     speedup_cpu = c1 / batched_cpu
     rel = np.max(np.abs(J1 - Jb) / np.maximum(np.abs(Jb), 1e-300))
     print()
-    print(f"  J one at a time vs in the batch (same genes, common random numbers): max rel diff {rel:.1e}")
+    print(f"  J one at a time (child) vs in the batch (same genes, common random numbers): max rel diff {rel:.1e}")
     print(f"  target 50 generations <= {TARGET_FULL_S:.0f} s: {batched_total:.1f} s "
           f"{'PASS' if batched_total <= TARGET_FULL_S else 'MISS'}"
           f"{' (measured)' if full_wall is not None else ' (extrapolated)'}")
     print(f"  target batching >= {TARGET_SPEEDUP:.0f}x one at a time: {speedup:.1f}x "
-          f"{'PASS' if speedup >= TARGET_SPEEDUP else 'MISS'} (wall); {speedup_cpu:.1f}x on CPU time "
+          f"{'PASS' if speedup >= TARGET_SPEEDUP else 'MISS'} (wall, unpaired); {speedup_cpu:.1f}x on CPU time "
           f"({c1 * 1e3:.0f} vs {batched_cpu * 1e3:.1f} ms CPU per episode)")
-    ratios = paired(tu, warm, a.pairs, a.pair_singles)
+    ratios = paired(tu, warm, single, a.pairs, a.pair_singles)
+    single.close()
     print(f"  paired, {a.pairs} x (one generation of {POPULATION - 3} batched | {a.pair_singles} one at a time): "
           f"speed-up min {min(ratios):.1f}x, median {float(np.median(ratios)):.1f}x, max {max(ratios):.1f}x "
           f"(target {TARGET_SPEEDUP:.0f}x: {'PASS' if np.median(ratios) >= TARGET_SPEEDUP else 'MISS'} on the median)")
     print(f"  load average now {os.getloadavg()[0]:.2f} (shared machine: compare CPU and wall times)")
 
 
-def paired(tu: Tuning, warm: np.ndarray, pairs: int, n_single: int) -> list[float]:
+def paired(tu: Tuning, warm: np.ndarray, single: SingleLoop, pairs: int, n_single: int) -> list[float]:
     """Speed-up per pair: a generation's evaluation (POPULATION - 3 offspring, one batched call) and n_single
-    episodes one at a time, back to back, so both halves of a ratio see the machine at the same speed."""
+    episodes one at a time in the child, back to back, so both halves of a ratio see the machine at the same
+    speed."""
     offspring = warm[: POPULATION - 3]
     out = []
     for _ in range(pairs):
         w0 = time.perf_counter()
         tu.cost(offspring)
         batched_ep = (time.perf_counter() - w0) / offspring.shape[0]
-        w0 = time.perf_counter()
-        for i in range(n_single):
-            tu.cost(warm[i:i + 1])
-        out.append((time.perf_counter() - w0) / n_single / batched_ep)
+        out.append(float(np.mean(single.run(range(n_single))["wall"])) / batched_ep)
     return out
 
 
