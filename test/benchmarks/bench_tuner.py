@@ -45,7 +45,8 @@ import numpy as np
 
 from rov_sim.simd import wide_vectors
 
-WIDE = wide_vectors() if __name__ == "__main__" and "--single-server" not in sys.argv else (False, "child")
+# before the first kernel module is imported; the child (SingleLoop) runs with ROV_DP_WIDE_VECTORS=0
+WIDE = wide_vectors() if __name__ == "__main__" else (False, "imported, not run as a script")
 
 from rov_dp.tuning import Tuning, tune  # noqa: E402  (after the kernels' target is chosen)
 
