@@ -23,8 +23,10 @@ from __future__ import annotations
 
 import array
 import math
+import os
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -349,7 +351,6 @@ def run(make_node: Callable[[], RovNode | list], args=None, drain_s: float = 0.2
     code = 0
     try:
         last, idle_since = -1, time.monotonic()
-        import os
         parent = os.getppid() if os.environ.get("ROV_DP_EXIT_WITH_PARENT") else None
         next_check = 0.0
         while not stop and all(n.exit_code is None for n in nodes):
@@ -424,8 +425,6 @@ def _close(nodes, code: int = 0, bound_s: float = TEARDOWN_S) -> None:
     SIGINT (where it hung was not caught; this is the unbounded step that was left) and run.sh's watchdog
     SIGKILLed it 20 s later, failing a run whose work was complete. Everything that matters is done before the
     destruction starts, so when it takes longer than bound_s the process exits with `code`."""
-    import os
-    import threading
     error = None
     for node in nodes:
         try:
@@ -456,8 +455,6 @@ def _close(nodes, code: int = 0, bound_s: float = TEARDOWN_S) -> None:
 def dump_parameters(node: Node, directory: str | None = None) -> str | None:
     """Write the node's parameters as they are after start-up, as a params file loadable with --params-file,
     to $ROV_DP_PARAMS_DIR/<node>.yaml (the launch scripts set it: a run keeps the exact parameters used)."""
-    import os
-
     import yaml
     directory = directory or os.environ.get("ROV_DP_PARAMS_DIR")
     if not directory:
@@ -494,14 +491,12 @@ def _drain(ex, nodes: list, idle_s: float, max_s: float = 3.0) -> None:
 
 
 def _exe() -> str:
-    import os
     return os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "rov_dp"
 
 
 def main_for(factory: Callable[[], RovNode], args=None) -> None:
     """The process's exit status is run()'s. With ROV_DP_PROFILE=DIR the process runs under cProfile and leaves
     DIR/<exe>.prof (developer aid: where a node's time goes in a real run)."""
-    import os
     out = os.environ.get("ROV_DP_PROFILE")
     if not out:
         sys.exit(run(factory, args))

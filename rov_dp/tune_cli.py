@@ -69,8 +69,8 @@ def _convergence_plot(history, path: Path, title: str):
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
-    from rov_sim.simd import wide_vectors
-    wide, why = wide_vectors()      # before the first kernel module is imported (rov_sim.simd)
+    from rov_sim.simd import describe, wide_vectors
+    target = describe(*wide_vectors())   # before the first kernel module is imported (rov_sim.simd)
     from .tuning import Tuning, generalization_report, params_yaml, parse_genes, robust_cases, tune
     try:
         genes = parse_genes(args.genes or ("kg_x,kg_y,kg_z" if args.controller == "l1" else "pid_p_x,pid_p_y,pid_p_z"),
@@ -104,7 +104,7 @@ def main(argv=None) -> int:
     start_J = float(tuning.cost(tuning.start[None, :])[0])
     print(f"tuning {args.controller} genes {names} in [{tuning.lower.round(3).tolist()}, "
           f"{tuning.upper.round(3).tolist()}]; start {tuning.start.round(3).tolist()} J = {start_J:.6g}", flush=True)
-    print(f"simulation kernels: {why if wide else '256-bit vectors (' + why + ')'}", flush=True)
+    print(f"simulation kernels: {target}", flush=True)
     print(f"{'gen':>4} {'best J':>12} {'mean J':>12} {'elapsed s':>10}  best genes", flush=True)
 
     def progress(row):

@@ -22,7 +22,7 @@ from __future__ import annotations
 import os
 import sys
 
-__all__ = ["wide_vectors", "wide_vectors_active"]
+__all__ = ["describe", "wide_vectors", "wide_vectors_active"]
 
 _NARROW = "-prefer-256-bit"
 OPT_OUT = "ROV_DP_WIDE_VECTORS"     # "0" keeps the default 256-bit vectors
@@ -56,6 +56,11 @@ def wide_vectors() -> tuple[bool, str]:
     config.reload_config()          # numba re-reads its environment; the target is created from it later
     _applied = True
     return True, _WIDE
+
+
+def describe(applied: bool, why: str) -> str:
+    """A `wide_vectors()` answer as one line for a log: the target the kernels get, and why."""
+    return why if applied else f"256-bit vectors ({why})"
 
 
 def wide_vectors_active() -> bool:

@@ -43,7 +43,7 @@ import time
 
 import numpy as np
 
-from rov_sim.simd import wide_vectors
+from rov_sim.simd import describe, wide_vectors
 
 # before the first kernel module is imported; the child (SingleLoop) runs with ROV_DP_WIDE_VECTORS=0
 WIDE = wide_vectors() if __name__ == "__main__" else (False, "imported, not run as a script")
@@ -155,7 +155,7 @@ def main(argv=None):
     tune(tu, population=8, generations=1, seed=0)    # pymoo's own lazy imports (~0.45 s), once per process
     print(f"warm-up (numba cache load, setups): {time.perf_counter() - t0:.1f} s; "
           f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
-    print(f"kernels: batched side {WIDE[1] if WIDE[0] else '256-bit vectors (' + WIDE[1] + ')'}; single-vehicle "
+    print(f"kernels: batched side {describe(*WIDE)}; single-vehicle "
           f"side in a child process with the default target ({'512' if single.info['wide'] else '256'}-bit)")
 
     wall, cpu, res = batched(tu, a.generations, a.repeat)
