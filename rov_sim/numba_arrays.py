@@ -15,7 +15,9 @@ __all__ = ["is_kernel_array", "kernel_array"]
 
 def is_kernel_array(a, dtype=np.float64) -> bool:
     """a is already what a kernel is given: a C-contiguous, writable ndarray of `dtype`."""
-    return isinstance(a, np.ndarray) and a.dtype == dtype and a.flags.c_contiguous and a.flags.writeable
+    # flags.carray = C-contiguous, aligned and writeable (numba types a misaligned array apart too); one flags
+    # object instead of two: this check runs several times per control step
+    return isinstance(a, np.ndarray) and a.dtype == dtype and a.flags.carray
 
 
 def kernel_array(a, dtype=np.float64) -> np.ndarray:

@@ -193,7 +193,7 @@ class KalmanFilter:
         self._set(xa, Pa)
         self._couple(self._Pa != 0)
         self.innovation, self._Sinv, self._nis = np.zeros((self.batch, 0)), np.zeros((0, 0)), np.zeros(self.batch)
-        self._t = None   # time of the estimate for `fuse` [s]; its first call sets it
+        self._t = self._t_ns = None   # time of the estimate for `fuse` [s, ns]; its first call sets it
         if self._hist is None or self._hist.N != self.batch:
             self._hist = hist.History(self.batch, self.n)
             # the staged fuse calls: per delivery (time [ns], end of its measurements) and its wrench; per
@@ -303,6 +303,8 @@ class KalmanFilter:
         """The covariance (12, 12) of the estimate, shared by the batch."""
         if self._nd:
             self._flush()
+        if self._P is None:          # made when asked: the loop reads x every step, P rarely
+            self._P = np.ascontiguousarray(self._Pa[:12, :12])
         return self._P
 
     @property
@@ -324,7 +326,7 @@ class KalmanFilter:
         if self.n == 12:
             self._x, self._P = xa, Pa
         else:
-            self._x, self._P = np.ascontiguousarray(xa[:, :12]), np.ascontiguousarray(Pa[:12, :12])
+            self._x, self._P = np.ascontiguousarray(xa[:, :12]), None
 
     @property
     def t(self):
@@ -352,23 +354,43 @@ class KalmanFilter:
                 self._st = np.zeros((2 * M, 3), dtype=np.int64)
         tau = self._tau(tau, "fuse")
         now = t_ns
-        st, zst = self._st, self._zst
-        for m in meas:
-            d, k = self._sensors.descriptor(m)
-            m_ns = _to_ns(m.t)
+        descriptor, batch = self._sensors.descriptor, self.batch
+        rows, zs, full = [], [], True
+        col0 = col
+        for m in meas:               # the per-sample Python of every control step: kept lean (no helper calls)
+            d, k = descriptor(m)
+            m_t = float(m.t)
+            if not math.isfinite(m_t):
+                raise ValueError(f"KalmanFilter.fuse: times must be finite, got {m_t!r}")
+            m_ns = int(round(m_t * _NS))
             if m_ns > now:
                 now = m_ns
             z = m.z
-            shape = np.shape(z)
-            if shape != (self.batch, k) and shape != (1, k) and shape != (k,):
-                raise ValueError(f"KalmanFilter.fuse: {m.name} z must have shape ({k},), (1, {k}) or "
-                                 f"({self.batch}, {k}), got {shape}")
-            if col + k > zst.shape[1]:
-                zst = self._zst = np.concatenate([zst, np.zeros_like(zst)], axis=1)
-            zst[:, col:col + k] = z
-            st[nm] = d, m_ns, col
-            nm += 1
+            shape = z.shape if type(z) is np.ndarray else np.shape(z)
+            if shape != (batch, k):
+                if shape != (1, k) and shape != (k,):
+                    raise ValueError(f"KalmanFilter.fuse: {m.name} z must have shape ({k},), (1, {k}) or "
+                                     f"({batch}, {k}), got {shape}")
+                full = False
+            rows.append((d, m_ns, col))
+            zs.append(z)
             col += k
+        if rows:
+            while col > self._zst.shape[1]:
+                self._zst = np.concatenate([self._zst, np.zeros_like(self._zst)], axis=1)
+            zst, st, M = self._zst, self._st, len(rows)
+            if M == 1:
+                zst[:, col0:col] = zs[0]
+                row = st[nm]
+                row[0], row[1], row[2] = rows[0]
+            else:                    # one numpy call for all, not one per measurement
+                if full:
+                    np.concatenate(zs, axis=1, out=zst[:, col0:col])
+                else:
+                    for z, (_, _, c) in zip(zs, rows):
+                        zst[:, c:c + z.shape[-1]] = z
+                st[nm:nm + M] = rows
+            nm += M
         self._dl[nd] = now, nm
         self._dtau[nd] = tau
         if now >= self._now_ns:
@@ -381,7 +403,7 @@ class KalmanFilter:
         nd = self._nd
         if h.empty:                         # the history starts at the estimate's time
             first = int(self._dl[0, 0])
-            start = first if self._t is None else min(first, _to_ns(self._t))
+            start = first if self._t is None else min(first, self._t_ns)
             h.start(start, self._xa, self._Pa)
         x, P = np.empty((self.batch, self.n)), np.empty((self.n, self.n))   # new: callers may hold the old ones
         dl, dtau, st = self._dl[:nd], self._dtau[:nd], self._st[:self._nm]
@@ -401,8 +423,8 @@ class KalmanFilter:
         self._nd = self._nm = self._ncol = 0
         if changed:
             self._set(x, P)
-        if self._t is None or self._now_ns > _to_ns(self._t):
-            self._t = self._now_t
+        if self._t is None or self._now_ns > self._t_ns:
+            self._t, self._t_ns = self._now_t, self._now_ns
 
     # --- the gate's counts --------------------------------------------------------------------------------------
     def _per_sensor(self, table):
