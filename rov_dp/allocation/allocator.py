@@ -234,8 +234,8 @@ class ThrusterAllocator:
         else:
             raise ValueError(f"tau must have shape (6,) or (N, 6), got {tau.shape}")
         N, nt = TAU.shape[0], self.n
-        LO, HI = self._bounds(N)
-        V, F, THR = np.empty((N, nt)), np.empty((N, nt)), np.empty((N, nt))
+        LO, HI = (self._LO, self._HI) if self._bounds_for == N else self._bounds(N)
+        V, F, THR = np.empty((3, N, nt))          # C-contiguous rows: the same kernel type as separate arrays
         ACH, SAT, ITS = np.empty((N, 6)), np.empty((N, nt), dtype=np.bool_), np.empty(N, dtype=np.int64)
         if not _allocate_kernel(TAU, self._TP, self._span, self.T, self._A, self._srow, self._rows, self._nrows,
                                 self._order, self._faces, LO, HI, self._is_bounded, self.f_max, self.coeffs, self._thr,

@@ -118,10 +118,11 @@ def projection(theta, y, theta_max, eps):
 
 @njit(cache=True)
 def _l1_step(X, R, att, att_rate, att_coef, att_pt, xhat, sig, ua, kg, tsg, PB, mKT, PhiT, GT, tmax, eps, form, alpha,
-             started, feedback, dtau, vff, r1, att_new, att_rate_new, xhat_new, sig_new, ua_new, xt_out, tau, ulqr,
-             rffp):
+             started, feedback, applied, tau_prev, vff, r1, att_new, att_rate_new, xhat_new, sig_new, ua_new, xt_out,
+             tau, ulqr, rffp):
     """One control step of the whole batch (see the module docstring for the law, in this order). feedback:
-    the predictor's last step is corrected by G dtau, dtau = achieved - commanded wrench of that step. vff: add
+    the predictor's last step is corrected by G dtau, dtau = applied - tau_prev (achieved - commanded wrench of
+    that step; the difference taken here, not by numpy in Python: one call per step). vff: add
     the reference velocity feed-forward K_nu r_1_dot to r_ffp."""
     N = X.shape[0]
     xa = np.empty(12)
@@ -142,7 +143,7 @@ def _l1_step(X, R, att, att_rate, att_coef, att_pt, xhat, sig, ua, kg, tsg, PB, 
             xh[i] = xa[i] if not started else xhat[n, i]
             if started and feedback:
                 for j in range(6):
-                    xh[i] += GT[j, i] * dtau[n, j]
+                    xh[i] += GT[j, i] * (applied[n, j] - tau_prev[n, j])
             e = xh[i] - xa[i]
             if i >= 3 and i < 6 and abs(e) > np.pi:
                 e = ssa_scalar(e)
@@ -456,22 +457,20 @@ class L1Controller:
         X = kernel_array(X)
         R = as_reference(r, self.batch, "L1Controller.update")
         feedback = self.saturation_feedback and tau_applied is not None and self._started
+        applied = self._tau
         if feedback:
-            applied = np.asarray(tau_applied, dtype=float)
+            applied = kernel_array(tau_applied)
             if applied.shape != (self.batch, 6):
                 raise ValueError(f"L1Controller.update: tau_applied must have shape ({self.batch}, 6), "
                                  f"got {applied.shape}")
-            dtau = kernel_array(applied - self._tau)
-        else:
-            dtau = self._tau
         att = self.attenuator
         N = self.batch
-        r1, att_new, att_rate, ua, s, u_lqr, r_ffp, tau = (np.empty((N, 6)) for _ in range(8))
-        xh, xt = np.empty((N, 12)), np.empty((N, 12))
+        r1, att_new, att_rate, ua, s, u_lqr, r_ffp, tau = np.empty((8, N, 6))   # C-contiguous rows: one kernel type
+        xh, xt = np.empty((2, N, 12))
         _l1_step(X, R, att.state, att.rate, att.coef, att.passthrough, self.x_hat, self.sigma_hat, self.u_a, self.kg,
                  self._ts_gamma, self._PB, self._mKT, self._PhiT, self._GT, self.theta_max, self.eps_theta,
-                 self._form_code, self.alpha_std, self._started, feedback, dtau, self.velocity_feedforward, r1,
-                 att_new, att_rate, xh, s, ua, xt, tau, u_lqr, r_ffp)
+                 self._form_code, self.alpha_std, self._started, feedback, applied, self._tau,
+                 self.velocity_feedforward, r1, att_new, att_rate, xh, s, ua, xt, tau, u_lqr, r_ffp)
         self._started = True
         self._tau = tau
         att.state, att.rate, att.r_1 = att_new, att_rate, r1

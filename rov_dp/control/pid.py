@@ -144,12 +144,24 @@ def _ned_from_body(eta, tau_body, out):
 
 
 @njit(cache=True)
-def _pid_step(eta, r1, P, h, a, c, lim, anti_windup, use_unmet, unmet, first, integ, deriv, eprev, parts, tau):
+def _pid_step(eta, r1, P, h, a, c, lim, anti_windup, use_unmet, tau_prev, applied, first, integ, deriv, eprev,
+              parts, tau, singular):
     """One update() for the batch, in place on the states integ, deriv, eprev (N, 6); gains (1|N, 6).
-    Writes the NED parts, then maps them (and their sum) to the body frame with J(eta)^T. unmet (N, 6): the
-    previous command's unmet wrench in NED coordinates (used if use_unmet)."""
+    Writes the NED parts, then maps them (and their sum) to the body frame with J(eta)^T. With use_unmet the
+    previous command tau_prev's shortfall against the achieved `applied` (N, 6), in NED coordinates, decides the
+    anti-windup hold. singular (N,): |cos(theta)| below the controller's singularity threshold. (One kernel
+    call per update: the control step's Python overhead is a budget, issue 17.)"""
     N = eta.shape[0]
     per = P.shape[0] > 1
+    unmet = np.empty((N, 6))
+    if use_unmet:
+        shortfall = np.empty((N, 6))
+        for n in range(N):
+            for j in range(6):
+                shortfall[n, j] = tau_prev[n, j] - applied[n, j]
+        _ned_from_body(eta, shortfall, unmet)
+    for n in range(N):
+        singular[n] = abs(np.cos(eta[n, 4])) < _SINGULAR_COS
     for n in range(N):
         g = n if per else 0
         for j in range(6):
@@ -251,7 +263,6 @@ class PIDController:
         self.e_prev = np.zeros((N, 6))
         self._started = False
         self._tau = np.zeros((N, 6))       # the last commanded wrench (anti-windup on the allocation's shortfall)
-        self._unmet = np.zeros((N, 6))
         self.singular = np.zeros(N, dtype=bool)
         z = np.zeros((N, 6))
         self.diagnostics = {"p": z, "i": z.copy(), "d": z.copy(), "r_1": z.copy()}
@@ -282,14 +293,12 @@ class PIDController:
         if x_f.shape != (self.batch, 12):
             raise ValueError(f"PIDController.update: x_f must have shape ({self.batch}, 12), got {x_f.shape}")
         use_unmet = self.anti_windup and tau_applied is not None and self._started
-        unmet = self._unmet
+        applied = self._tau
         if use_unmet:
-            applied = np.asarray(tau_applied, dtype=float)
+            applied = kernel_array(tau_applied)
             if applied.shape != (self.batch, 6):
                 raise ValueError(f"PIDController.update: tau_applied must have shape ({self.batch}, 6), "
                                  f"got {applied.shape}")
-            unmet = np.empty((self.batch, 6))
-            _ned_from_body(kernel_array(x_f[:, :6]), kernel_array(self._tau - applied), unmet)
         r1 = self.attenuator.update(r)
         if not self._started:
             self._started = True
@@ -298,12 +307,14 @@ class PIDController:
             first = False
         parts = np.empty((3, self.batch, 6))
         tau = np.empty((self.batch, 6))
+        singular = np.empty(self.batch, dtype=np.bool_)
         lim = self.tau_limit if self.anti_windup else _NO_LIMIT
         _pid_step(kernel_array(x_f[:, :6]), kernel_array(r1), self.P, self._h, self._a, self._c, lim,
-                  self.anti_windup, use_unmet, unmet, first, self.integral, self.deriv, self.e_prev, parts, tau)
+                  self.anti_windup, use_unmet, self._tau, applied, first, self.integral, self.deriv, self.e_prev,
+                  parts, tau, singular)
         self._tau = tau
         self.r_1 = r1
-        self.singular = np.abs(np.cos(x_f[:, 4])) < _SINGULAR_COS
+        self.singular = singular
         self.diagnostics = {"p": parts[0], "i": parts[1], "d": parts[2], "r_1": r1}
         return tau
 
