@@ -285,7 +285,9 @@ def _estimate_of_the_living(loop: Loop) -> np.ndarray:
 
 def _command_of_the_living(loop: Loop, tau: np.ndarray) -> np.ndarray:
     """tau, with the members that diverged (or whose command is not finite) commanding zero from now on."""
-    if not loop.all_alive or not np.isfinite(tau).all():
+    # vdot is NaN/inf when any entry is (a false alarm on |tau| > 1e154 only costs the exact test): 2x cheaper
+    # than isfinite().all() on this once-per-step path
+    if not loop.all_alive or not math.isfinite(np.vdot(tau, tau)):
         loop.alive &= np.isfinite(tau).all(axis=1)
         loop.all_alive = bool(loop.alive.all())
         tau = np.where(loop.alive[:, None], tau, 0.0)
@@ -414,8 +416,12 @@ def _start(setup: Setup, duration, seed, x0, record, common_noise, fast):
     setup.kf.reset(N, x0=start)
     names = selected(record, setup.controller_type)
     rec = Recording(names, setup.controller_type, grid.K, N, plant.n_thrusters)
-    one_call_from = _constant_between_control_steps(current, faults, sensors, grid.n_sub, grid.dt) \
-        if fast and grid.n_sub > 1 else math.inf
+    if not fast:
+        one_call_from = math.inf
+    elif grid.n_sub == 1:       # one plant step per period (the PID's 5 ms): nothing happens inside a period
+        one_call_from = 0.0 if faults.empty else math.inf
+    else:
+        one_call_from = _constant_between_control_steps(current, faults, sensors, grid.n_sub, grid.dt)
     return Loop(setup, world, grid, rec, sc, one_call_from), seed, duration
 
 
@@ -424,7 +430,8 @@ def _outputs(loop: Loop, setup: Setup) -> dict:
     K, N = loop.rec.j_r1.shape[:2]
     t_grid = setup.Ts * np.arange(K)
     out = {"t": t_grid, "ok": loop.alive.copy(), "singular": loop.singular.copy(), "x_final": loop.plant.x.copy()}
-    jg = j_ga(t_grid, np.swapaxes(loop.rec.j_r1, 0, 1), np.swapaxes(loop.rec.j_yf, 0, 1)) if K > 1 else np.zeros(N)
+    jr1, jyf = np.ascontiguousarray(loop.rec.j_r1), np.ascontiguousarray(loop.rec.j_yf)   # (views when recorded)
+    jg = j_ga(t_grid, np.swapaxes(jr1, 0, 1), np.swapaxes(jyf, 0, 1)) if K > 1 else np.zeros(N)
     out["j_ga"] = np.where(np.isfinite(jg), jg, np.inf)
     out.update(loop.rec.batch_first())
     return out

@@ -42,22 +42,34 @@ class Recording:
 
     def __init__(self, names: set[str], controller: str, K: int, N: int, n_thrusters: int):
         widths = {"x_filtered": 12, "V": n_thrusters, "thrust": n_thrusters, "current": 3}
-        self.buffers = {n: np.zeros((K, N, widths.get(n, 6))) for n in names if n != "ok_t"}
+        both = {"eta_true", "nu_true"} <= names    # one write of x per step: eta and nu are views of x_true
+        self.buffers = {n: np.zeros((K, N, widths.get(n, 6))) for n in names
+                        if n != "ok_t" and not (both and n in ("eta_true", "nu_true"))}
+        self.x_true = np.zeros((K, N, 12)) if both else None
+        if both:
+            self.buffers["eta_true"], self.buffers["nu_true"] = self.x_true[..., :6], self.x_true[..., 6:]
         if "ok_t" in names:
             self.buffers["ok_t"] = np.ones((K, N), dtype=bool)
         get = self.buffers.get
-        self.eta, self.nu, self.x_f, self.ref, self.r_1 = (get("eta_true"), get("nu_true"), get("x_filtered"),
-                                                           get("reference"), get("r_1"))
+        self.eta, self.nu = (None, None) if both else (get("eta_true"), get("nu_true"))
+        self.x_f, self.ref, self.r_1 = get("x_filtered"), get("reference"), get("r_1")
         self.tau, self.achieved, self.V, self.thrust = get("tau"), get("tau_achieved"), get("V"), get("thrust")
         self.current, self.ok = get("current"), get("ok_t")
         self.parts = [(key, self.buffers[name]) for key, name in CONTROLLER_PARTS[controller] if name in names]
-        self.j_r1 = np.zeros((K, N, 3))   # J_GA (Eq. 25): attenuated reference and filter output in x, y, z
-        self.j_yf = np.zeros((K, N, 3))
+        # J_GA (Eq. 25): attenuated reference and filter output in x, y, z; views of r_1 / x_filtered when those
+        # are recorded (written once), own buffers otherwise (the tuner records nothing else)
+        self._own_j_r1, self._own_j_yf = self.r_1 is None, self.x_f is None
+        self.j_r1 = np.zeros((K, N, 3)) if self._own_j_r1 else self.r_1[..., :3]
+        self.j_yf = np.zeros((K, N, 3)) if self._own_j_yf else self.x_f[..., :3]
 
     def control(self, k, x, x_f, r, r_1, tau, tau_achieved, V, diagnostics) -> None:
         """The values of control step k, before the plant moves (steps 1-4 of the loop)."""
-        self.j_r1[k] = r_1[:, :3]
-        self.j_yf[k] = x_f[:, :3]
+        if self._own_j_r1:
+            self.j_r1[k] = r_1[:, :3]
+        if self._own_j_yf:
+            self.j_yf[k] = x_f[:, :3]
+        if self.x_true is not None:
+            self.x_true[k] = x
         if self.eta is not None:
             self.eta[k] = x[:, :6]
         if self.nu is not None:
