@@ -352,9 +352,12 @@ class KalmanFilter:
             nd = nm = col = 0
             if M > self._st.shape[0]:
                 self._st = np.zeros((2 * M, 3), dtype=np.int64)
-        tau = self._tau(tau, "fuse")
+        batch = self.batch
+        shape = tau.shape if type(tau) is np.ndarray else np.shape(tau)   # copied into the stage: no conversion
+        if shape != (batch, 6) and shape != (6,):
+            raise ValueError(f"KalmanFilter.fuse: tau must have shape (6,) or ({batch}, 6), got {shape}")
         now = t_ns
-        descriptor, batch = self._sensors.descriptor, self.batch
+        descriptor = self._sensors.descriptor
         rows, zs, full = [], [], True
         col0 = col
         for m in meas:               # the per-sample Python of every control step: kept lean (no helper calls)
@@ -399,13 +402,13 @@ class KalmanFilter:
 
     def _flush(self):
         """Fuse the staged deliveries: place them (repeated when it asks for an interval or more room), then replay."""
-        h, s = self._hist, self._sensors
-        nd = self._nd
+        h, s, nd = self._hist, self._sensors, self._nd
         if h.empty:                         # the history starts at the estimate's time
             first = int(self._dl[0, 0])
             start = first if self._t is None else min(first, self._t_ns)
             h.start(start, self._xa, self._Pa)
-        x, P = np.empty((self.batch, self.n)), np.empty((self.n, self.n))   # new: callers may hold the old ones
+        n = self.n
+        x, P = np.empty((self.batch, n)), np.empty((n, n))   # new: callers may hold the old ones
         dl, dtau, st = self._dl[:nd], self._dtau[:nd], self._st[:self._nm]
         d = j = 0
         while True:
