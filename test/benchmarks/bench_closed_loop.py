@@ -96,7 +96,7 @@ def main():
     simulate(setup=sg, duration=1.0, record=False)
     runs = _runs(lambda: simulate(setup=sg, record=False))
     walls = sorted(w for w, _ in runs)
-    print(f"GA workload: batch 50, 60 s, record=False: best {walls[0]:.2f} s, median {walls[len(walls) // 2]:.2f} s "
+    print(f"GA workload: batch 50, 60 s, record=False: best {walls[0]:.3f} s, median {walls[len(walls) // 2]:.3f} s "
           f"per generation (main-thread CPU {min(c for _, c in runs):.2f} s) -> {50 * walls[0]:.0f} s "
           f"(median {50 * walls[len(walls) // 2]:.0f} s) for 50 generations (target <= 60 s)")
     print(f"load average {os.getloadavg()[0]:.2f}")
