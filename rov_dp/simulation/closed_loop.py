@@ -266,8 +266,8 @@ def control_step(loop: Loop, k: int) -> None:
         loop.singular |= singular
     res = loop.allocate(tau)                                           # 4: allocation
     loop.tau_applied = res.tau_achieved
-    loop.rec.control(k, x, x_f, r, loop.ctrl.r_1, tau, res.tau_achieved, res.V, loop.ctrl.diagnostics)
-    x_start = x.copy()
+    x_start = x.copy()        # the plant reuses its state buffers: the recording keeps this copy
+    loop.rec.control(k, x_start, x_f, r, loop.ctrl.r_1, tau, res.tau_achieved, res.V, loop.ctrl.diagnostics)
     ok = _advance_plant(loop, k, tk, res.V)                            # 5: the plant over [t_k, t_k + Ts)
     _freeze_diverged(loop, x_start, ok)
     if loop.rec.ok is not None:
@@ -430,8 +430,8 @@ def _outputs(loop: Loop, setup: Setup) -> dict:
     K, N = loop.rec.j_r1.shape[:2]
     t_grid = setup.Ts * np.arange(K)
     out = {"t": t_grid, "ok": loop.alive.copy(), "singular": loop.singular.copy(), "x_final": loop.plant.x.copy()}
-    jr1, jyf = np.ascontiguousarray(loop.rec.j_r1), np.ascontiguousarray(loop.rec.j_yf)   # (views when recorded)
-    jg = j_ga(t_grid, np.swapaxes(jr1, 0, 1), np.swapaxes(jyf, 0, 1)) if K > 1 else np.zeros(N)
+    loop.rec.finish()
+    jg = j_ga(t_grid, np.swapaxes(loop.rec.j_r1, 0, 1), np.swapaxes(loop.rec.j_yf, 0, 1)) if K > 1 else np.zeros(N)
     out["j_ga"] = np.where(np.isfinite(jg), jg, np.inf)
     out.update(loop.rec.batch_first())
     return out

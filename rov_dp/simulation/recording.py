@@ -36,61 +36,74 @@ def selected(record, controller: str) -> set[str]:
     return names
 
 
+_CHUNK = 64   # control steps whose arrays are held before one stacked copy into the buffers
+# control()'s array arguments, by position
+_SOURCES = ("x", "x_f", "r", "r_1", "tau", "tau_achieved", "V")
+_FROM = {"eta_true": ("x", slice(0, 6)), "nu_true": ("x", slice(6, 12)), "x_filtered": ("x_f", slice(None)),
+         "reference": ("r", slice(None)), "r_1": ("r_1", slice(None)), "tau": ("tau", slice(None)),
+         "tau_achieved": ("tau_achieved", slice(None)), "V": ("V", slice(None))}
+
+
 class Recording:
     """Buffers of the selected signals for K steps of N members; attributes are None for signals not recorded
-    (so the loop tests one attribute per signal per step, nothing more)."""
+    (so the loop tests one attribute per signal per step, nothing more).
+
+    `control` keeps its arrays by reference and copies them into the buffers every _CHUNK steps (one np.stack
+    per source instead of a row write per signal and step: ~1 us of Python per signal and step saved, issue 17).
+    So the caller hands over arrays nobody writes afterwards: the loop passes its copy of the plant state, and
+    every other source is a new array each step (the filter's, controller's and allocator's outputs). `finish`
+    copies what is held; the outputs are read after it."""
 
     def __init__(self, names: set[str], controller: str, K: int, N: int, n_thrusters: int):
         widths = {"x_filtered": 12, "V": n_thrusters, "thrust": n_thrusters, "current": 3}
-        both = {"eta_true", "nu_true"} <= names    # one write of x per step: eta and nu are views of x_true
-        self.buffers = {n: np.zeros((K, N, widths.get(n, 6))) for n in names
-                        if n != "ok_t" and not (both and n in ("eta_true", "nu_true"))}
-        self.x_true = np.zeros((K, N, 12)) if both else None
-        if both:
-            self.buffers["eta_true"], self.buffers["nu_true"] = self.x_true[..., :6], self.x_true[..., 6:]
+        self.buffers = {n: np.zeros((K, N, widths.get(n, 6))) for n in names if n != "ok_t"}
         if "ok_t" in names:
             self.buffers["ok_t"] = np.ones((K, N), dtype=bool)
         get = self.buffers.get
-        self.eta, self.nu = (None, None) if both else (get("eta_true"), get("nu_true"))
-        self.x_f, self.ref, self.r_1 = get("x_filtered"), get("reference"), get("r_1")
-        self.tau, self.achieved, self.V, self.thrust = get("tau"), get("tau_achieved"), get("V"), get("thrust")
-        self.current, self.ok = get("current"), get("ok_t")
-        self.parts = [(key, self.buffers[name]) for key, name in CONTROLLER_PARTS[controller] if name in names]
-        # J_GA (Eq. 25): attenuated reference and filter output in x, y, z; views of r_1 / x_filtered when those
-        # are recorded (written once), own buffers otherwise (the tuner records nothing else)
-        self._own_j_r1, self._own_j_yf = self.r_1 is None, self.x_f is None
-        self.j_r1 = np.zeros((K, N, 3)) if self._own_j_r1 else self.r_1[..., :3]
-        self.j_yf = np.zeros((K, N, 3)) if self._own_j_yf else self.x_f[..., :3]
+        self.thrust, self.current, self.ok = get("thrust"), get("current"), get("ok_t")   # written by the loop
+        self.j_r1 = np.zeros((K, N, 3))   # J_GA (Eq. 25): attenuated reference and filter output in x, y, z
+        self.j_yf = np.zeros((K, N, 3))
+        sinks = {src: [] for src in _SOURCES}            # source -> [(buffer, columns)]
+        sinks["r_1"].append((self.j_r1, slice(0, 3)))
+        sinks["x_f"].append((self.j_yf, slice(0, 3)))
+        for name, (src, cols) in _FROM.items():
+            if name in names:
+                sinks[src].append((self.buffers[name], cols))
+        self._args = [(i, [], sinks[src]) for i, src in enumerate(_SOURCES) if sinks[src]]
+        self._parts = [(key, [], [(self.buffers[name], slice(None))]) for key, name in CONTROLLER_PARTS[controller]
+                       if name in names]
+        self._k0 = 0        # first step held
+        self._held = 0
 
     def control(self, k, x, x_f, r, r_1, tau, tau_achieved, V, diagnostics) -> None:
-        """The values of control step k, before the plant moves (steps 1-4 of the loop)."""
-        if self._own_j_r1:
-            self.j_r1[k] = r_1[:, :3]
-        if self._own_j_yf:
-            self.j_yf[k] = x_f[:, :3]
-        if self.x_true is not None:
-            self.x_true[k] = x
-        if self.eta is not None:
-            self.eta[k] = x[:, :6]
-        if self.nu is not None:
-            self.nu[k] = x[:, 6:]
-        if self.x_f is not None:
-            self.x_f[k] = x_f
-        if self.ref is not None:
-            self.ref[k] = r
-        if self.r_1 is not None:
-            self.r_1[k] = r_1
-        if self.tau is not None:
-            self.tau[k] = tau
-        if self.achieved is not None:
-            self.achieved[k] = tau_achieved
-        if self.V is not None:
-            self.V[k] = V
-        for key, arr in self.parts:
-            arr[k] = diagnostics[key]
+        """The values of control step k, before the plant moves (steps 1-4 of the loop); steps come in order."""
+        args = (x, x_f, r, r_1, tau, tau_achieved, V)
+        for i, held, _ in self._args:
+            held.append(args[i])
+        for key, held, _ in self._parts:
+            held.append(diagnostics[key])
+        if self._held == 0:
+            self._k0 = k
+        self._held += 1
+        if self._held == _CHUNK:
+            self.finish()
+
+    def finish(self) -> None:
+        """Copy the held steps into the buffers."""
+        if not self._held:
+            return
+        k0, k1 = self._k0, self._k0 + self._held
+        for _, held, sinks in self._args + self._parts:
+            a = np.stack(held)
+            a = a.reshape(len(held), -1, a.shape[-1])    # a (width,) source: one row for every member
+            for buf, cols in sinks:
+                buf[k0:k1] = a[..., cols]
+            held.clear()
+        self._held = 0
 
     def batch_first(self) -> dict:
         """{name: (N, K, ...) array}, non-finite values forward-filled."""
+        self.finish()
         return {name: sanitize(np.ascontiguousarray(np.swapaxes(arr, 0, 1))) for name, arr in self.buffers.items()}
 
 

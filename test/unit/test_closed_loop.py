@@ -21,8 +21,9 @@ def l1_setup():
 # --- semantics -----------------------------------------------------------------------------------------------
 def test_order_of_operations_matches_a_reference_loop(l1_setup):
     """simulate() = the documented steps 1-5, written out here with the components themselves (the filter fed
-    each plant step's measurements, read at control steps, as the ROS filter node does)."""
-    K = 25
+    each plant step's measurements, read at control steps, as the ROS filter node does). K spans more than one
+    of the recording's chunks (rov_dp.simulation.recording._CHUNK: arrays held by reference, then copied)."""
+    K = 70
     sig = simulate(setup=l1_setup, duration=K * 0.1)
     st = build(controller="l1")
     sc, ctrl, kf, alloc = st.scenario, st.ctrl, st.kf, st.allocator
@@ -42,9 +43,13 @@ def test_order_of_operations_matches_a_reference_loop(l1_setup):
                 kf.fuse(t, meas, tau_ach)   # each at its acquisition time (test_kalman_delayed: = a plain filter)
             if j == 0:
                 np.testing.assert_allclose(sig["eta_true"][0, k], plant.x[0, :6], atol=1e-9)
+                np.testing.assert_allclose(sig["nu_true"][0, k], plant.x[0, 6:], atol=1e-9)
                 np.testing.assert_allclose(sig["x_filtered"][0, k], kf.x[0], atol=1e-9)
-                tau = ctrl.update(kf.x, sc.reference(tk))
+                np.testing.assert_allclose(sig["reference"][0, k], sc.reference(tk), atol=0)
+                tau = ctrl.update(kf.x, sc.reference(tk), tau_ach)
                 res = alloc.allocate(tau)
+                np.testing.assert_allclose(sig["r_1"][0, k], ctrl.r_1[0], atol=1e-9)
+                np.testing.assert_allclose(sig["tau_lqr"][0, k], ctrl.diagnostics["lqr"][0], atol=1e-7)
                 np.testing.assert_allclose(sig["tau"][0, k], tau[0], atol=1e-7)
                 np.testing.assert_allclose(sig["V"][0, k], res.V[0], atol=1e-9)
                 np.testing.assert_allclose(sig["tau_achieved"][0, k], res.tau_achieved[0], atol=1e-7)
