@@ -48,8 +48,8 @@ class Recording:
     """Buffers of the selected signals for K steps of N members; attributes are None for signals not recorded
     (so the loop tests one attribute per signal per step, nothing more).
 
-    `control` keeps its arrays by reference and copies them into the buffers every _CHUNK steps (one np.stack
-    per source instead of a row write per signal and step: ~1 us of Python per signal and step saved, issue 17).
+    `control` keeps its arrays by reference and copies them into the buffers every _CHUNK steps (one concatenation
+    per source instead of a row write per signal and step: ~0.4 us of Python per signal and step saved, issue 17).
     So the caller hands over arrays nobody writes afterwards: the loop passes its copy of the plant state, and
     every other source is a new array each step (the filter's, controller's and allocator's outputs). `finish`
     copies what is held; the outputs are read after it."""
@@ -94,10 +94,15 @@ class Recording:
             return
         k0, k1 = self._k0, self._k0 + self._held
         for _, held, sinks in self._args + self._parts:
-            a = np.stack(held)
-            a = a.reshape(len(held), -1, a.shape[-1])    # a (width,) source: one row for every member
-            for buf, cols in sinks:
-                buf[k0:k1] = a[..., cols]
+            shape = held[0].shape
+            if all(a.shape == shape for a in held):     # one concatenation (np.stack costs ~3x as much)
+                a = np.concatenate(held).reshape((len(held),) + ((1,) + shape if len(shape) == 1 else shape))
+                for buf, cols in sinks:
+                    buf[k0:k1] = a[..., cols]        # a (width,) source: one row for every member
+            else:
+                for k, a in enumerate(held, k0):
+                    for buf, cols in sinks:
+                        buf[k] = a[..., cols]
             held.clear()
         self._held = 0
 
