@@ -226,13 +226,12 @@ class ThrusterAllocator:
     # -- the allocation ------------------------------------------------------------------------------------------
     def allocate(self, tau) -> Allocation:
         """Allocate body wrenches tau (N, 6) or (6,) [N, N m]; returns arrays with the same leading shape."""
-        tau = np.asarray(tau, dtype=float)
-        if tau.ndim == 2 and tau.shape[1] == 6:
-            TAU = kernel_array(tau)
-        elif tau.shape == (6,):
-            TAU = kernel_array(tau.reshape(1, 6))
-        else:
-            raise ValueError(f"tau must have shape (6,) or (N, 6), got {tau.shape}")
+        TAU = kernel_array(tau)          # itself when it already is a C-contiguous float array (the loop's)
+        one = TAU.shape == (6,)
+        if one:
+            TAU = TAU.reshape(1, 6)
+        elif TAU.ndim != 2 or TAU.shape[1] != 6:
+            raise ValueError(f"tau must have shape (6,) or (N, 6), got {TAU.shape}")
         N, nt = TAU.shape[0], self.n
         LO, HI = (self._LO, self._HI) if self._bounds_for == N else self._bounds(N)
         V, F, THR = np.empty((3, N, nt))          # C-contiguous rows: the same kernel type as separate arrays
@@ -243,7 +242,7 @@ class ThrusterAllocator:
             raise ValueError("tau holds a non-finite value (NaN/inf): refusing to allocate it")
         self.iterations = ITS   # active-set iterations per member (0: T^+ tau in the box)
         unmet = TAU - ACH
-        if tau.ndim == 1:
+        if one:
             return Allocation(V[0], F[0], THR[0], ACH[0], SAT[0], unmet[0])
         return Allocation(V, F, THR, ACH, SAT, unmet)
 

@@ -136,9 +136,7 @@ class Attenuator:
     def update(self, r) -> np.ndarray:
         """r (N, 6) or (6,) raw set-point eta_r -> r_1 (N, 6), the attenuated reference at this sample."""
         r = as_reference(r, self.batch, "Attenuator.update")
-        r1 = np.empty((self.batch, 6))
-        nxt = np.empty((self.batch, 6))
-        rate = np.empty((self.batch, 6))
+        r1, nxt, rate = np.empty((3, self.batch, 6))   # C-contiguous rows: one kernel type
         _attenuate(self.state, self.rate, r, self.coef, self.passthrough, r1, nxt, rate)
         self.state, self.rate, self.r_1 = nxt, rate, r1
         return r1
